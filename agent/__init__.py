@@ -1,0 +1,1 @@
+"""The onboard side: sensor sources (simulator, drivers), registration, odometry, raw logs."""

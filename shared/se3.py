@@ -18,6 +18,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation, Slerp
 
+from shared.errors import TamError
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
@@ -25,7 +27,7 @@ MIN_QUATERNION_NORM = 1e-12
 """Quaternions shorter than this are rejected (they have no direction to normalise to)."""
 
 
-class SE3Error(ValueError):
+class SE3Error(TamError, ValueError):
     """Invalid input to an SE(3) helper (zero quaternion, query outside a series, bad shape)."""
 
 

@@ -26,7 +26,7 @@ from shared.msgs.spec import BYTE_TYPES, PRIMITIVE_FORMATS, REGISTRY, FieldSpec,
 
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 CDR_BE_KIND = b"\x00\x00"
-#: Fast-CDR may pad a payload to a multiple of 4 bytes; more than this after the message is an error.
+#: Fast-CDR may pad a payload to a multiple of 4 bytes; more trailing bytes are an error.
 MAX_TRAILING_PADDING_BYTES = 3
 _ZEROS = bytes(8)
 _U32 = struct.Struct("<I")

@@ -101,9 +101,7 @@ class Imu(Message):
     angular_velocity: Vector3 = field(default_factory=Vector3)
     angular_velocity_covariance: npt.NDArray[np.float64] = field(default_factory=_covariance_3x3)
     linear_acceleration: Vector3 = field(default_factory=Vector3)
-    linear_acceleration_covariance: npt.NDArray[np.float64] = field(
-        default_factory=_covariance_3x3
-    )
+    linear_acceleration_covariance: npt.NDArray[np.float64] = field(default_factory=_covariance_3x3)
 
 
 @message(

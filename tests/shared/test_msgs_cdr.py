@@ -110,5 +110,5 @@ def test_wrong_fixed_array_length_is_an_encode_error() -> None:
 
 
 def test_out_of_range_integer_is_an_encode_error() -> None:
-    with pytest.raises(msgs.MessageEncodeError, match="nav_msgs|builtin|Time"):
+    with pytest.raises(msgs.MessageEncodeError, match="builtin_interfaces/msg/Time"):
         msgs.encode(msgs.Time(sec=2**31))

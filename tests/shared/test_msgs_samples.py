@@ -35,7 +35,9 @@ def _transform_stamped(child: str) -> msgs.TransformStamped:
     return msgs.TransformStamped(
         header=_header("base_link"),
         child_frame_id=child,
-        transform=msgs.Transform(msgs.Vector3(0.1, 0.0, -0.05), msgs.Quaternion(0, 0.7071, 0, 0.7071)),
+        transform=msgs.Transform(
+            msgs.Vector3(0.1, 0.0, -0.05), msgs.Quaternion(0, 0.7071, 0, 0.7071)
+        ),
     )
 
 

@@ -1,0 +1,232 @@
+"""RawLogReader: open, validate and read a raw MCAP log (DESIGN §4).
+
+An intact log is read through its summary (chunk indexes, statistics), so opening is cheap and
+topic filters only decompress the chunks they need. A log without a usable summary (a process
+killed mid-flight, a file cut at any byte) is opened by a linear scan that stops at the first
+damaged record: everything before the damage reads back, :attr:`RawLogReader.damage` says what
+was lost and a warning is logged. ``strict=True`` turns that into a :class:`RawLogError`.
+Files that are missing, empty, not MCAP, or cut inside the header always raise it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import NamedTuple
+
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap.summary import Summary
+
+from agent.rawlog.errors import RawLogError
+from agent.rawlog.scan import (
+    DAMAGE_ERRORS,
+    RECORD_SIZE_LIMIT_BYTES,
+    ScanResult,
+    iter_in_log_time_order,
+    scan,
+)
+from agent.rawlog.writer import CALIBRATION_METADATA
+from shared import msgs
+
+logger = logging.getLogger(__name__)
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class RawMessage(NamedTuple):
+    topic: str
+    log_time_ns: int
+    type_name: str  # schema name, e.g. "sensor_msgs/msg/LaserScan"
+    data: bytes  # CDR with encapsulation header
+
+
+class RawLogReader:
+    """Reader of a raw MCAP log; see the module docstring for damaged files."""
+
+    def __init__(self, path: str | Path, *, strict: bool = False) -> None:
+        self.path = Path(path)
+        _check_file(self.path)
+        self._summary: Summary | None = None
+        self._scan: ScanResult | None = None
+        #: One line describing damage found on opening, ``None`` for an intact log.
+        self.damage: str | None = None
+        with self.path.open("rb") as stream:
+            try:
+                summary = SeekingReader(
+                    stream, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT_BYTES
+                ).get_summary()
+            except DAMAGE_ERRORS:
+                summary = None
+            if summary is not None and summary.statistics is not None:
+                self._summary = summary
+                self._metadata = self._read_indexed_metadata()
+                return
+            stream.seek(0)
+            result = scan(stream)
+        if result.header is None:
+            raise RawLogError(f"{self.path}: not a readable MCAP file ({result.damage})")
+        self._scan = result
+        self._metadata = {m.name: dict(m.metadata) for m in result.metadata}
+        if result.damage is not None:
+            self.damage = f"{self.path}: {result.damage}; read up to there"
+            if strict:
+                raise RawLogError(self.damage)
+            logger.warning("%s", self.damage)
+
+    # ------------------------------------------------------------ summary queries
+
+    def topics(self) -> dict[str, tuple[str, int]]:
+        """Topic → (type name, message count)."""
+        counts = (
+            self._scan.counts
+            if self._scan is not None
+            else self._summary.statistics.channel_message_counts  # type: ignore[union-attr]
+        )
+        topics: dict[str, tuple[str, int]] = {}
+        for channel_id, channel in self._channels().items():
+            type_name = self._type_name(channel)
+            _, previous = topics.get(channel.topic, (type_name, 0))
+            topics[channel.topic] = (type_name, previous + counts.get(channel_id, 0))
+        return topics
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """Metadata records by name (a later record of the same name wins)."""
+        return {name: dict(data) for name, data in self._metadata.items()}
+
+    def zero_angle_rad(self) -> float | None:
+        """The laser zero angle from the ``calibration`` record, or ``None`` if absent."""
+        text = self._metadata.get(CALIBRATION_METADATA, {}).get("zero_angle_rad")
+        if text is None:
+            return None
+        try:
+            value = float(text)
+        except ValueError:
+            raise RawLogError(f"{self.path}: calibration zero_angle_rad {text!r} is not a number")
+        if not math.isfinite(value):
+            raise RawLogError(f"{self.path}: calibration zero_angle_rad {text!r} is not finite")
+        return value
+
+    @property
+    def start_ns(self) -> int | None:
+        """Log time of the earliest message, ``None`` for a log without messages."""
+        if self._scan is not None:
+            return self._scan.start_ns
+        stats = self._summary.statistics  # type: ignore[union-attr]
+        return stats.message_start_time if stats.message_count else None  # type: ignore[union-attr]
+
+    @property
+    def end_ns(self) -> int | None:
+        """Log time of the latest message, ``None`` for a log without messages."""
+        if self._scan is not None:
+            return self._scan.end_ns
+        stats = self._summary.statistics  # type: ignore[union-attr]
+        return stats.message_end_time if stats.message_count else None  # type: ignore[union-attr]
+
+    # ------------------------------------------------------------ messages
+
+    def raw_messages(self, topics: list[str] | None = None) -> Iterator[RawMessage]:
+        """Messages as stored (CDR bytes), in log-time order."""
+        wanted = None if topics is None else set(topics)
+        for channel, message in self._iter(wanted):
+            yield RawMessage(
+                channel.topic, message.log_time, self._type_name(channel), message.data
+            )
+
+    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, object]]:
+        """``(topic, log_time_ns, message)`` decoded with :func:`shared.msgs.decode`.
+
+        Without ``topics``, topics whose type ``shared.msgs`` does not know are skipped;
+        asking for such a topic by name raises :class:`RawLogError`.
+        """
+        known = {
+            topic
+            for topic, (type_name, _) in self.topics().items()
+            if _is_known(type_name) and (topics is None or topic in topics)
+        }
+        unknown = set(topics or ()) & (set(self.topics()) - known)
+        if unknown:
+            raise RawLogError(f"{self.path}: no message type for topics {sorted(unknown)}")
+        for raw in self.raw_messages(sorted(known)):
+            try:
+                msg = msgs.decode(raw.type_name, raw.data)
+            except msgs.MessageDecodeError as exc:
+                raise RawLogError(f"{self.path}: {raw.topic} at {raw.log_time_ns} ns: {exc}")
+            yield raw.topic, raw.log_time_ns, msg
+
+    # ------------------------------------------------------------ internals
+
+    def _channels(self) -> dict[int, Channel]:
+        if self._scan is not None:
+            return self._scan.channels
+        return self._summary.channels  # type: ignore[union-attr]
+
+    def _schemas(self) -> dict[int, Schema]:
+        if self._scan is not None:
+            return self._scan.schemas
+        return self._summary.schemas  # type: ignore[union-attr]
+
+    def _type_name(self, channel: Channel) -> str:
+        schema = self._schemas().get(channel.schema_id)
+        return schema.name if schema is not None else ""
+
+    def _iter(self, wanted: set[str] | None) -> Iterator[tuple[Channel, Message]]:
+        channels = self._channels()
+        with self.path.open("rb") as stream:
+            try:
+                if self._scan is not None:
+                    for message in iter_in_log_time_order(stream, self._scan):
+                        channel = channels.get(message.channel_id)
+                        if channel is not None and (wanted is None or channel.topic in wanted):
+                            yield channel, message
+                    return
+                reader = SeekingReader(
+                    stream, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT_BYTES
+                )
+                for _, channel, message in reader.iter_messages(
+                    topics=None if wanted is None else sorted(wanted), log_time_order=True
+                ):
+                    yield channel, message
+            except DAMAGE_ERRORS as exc:
+                raise RawLogError(
+                    f"{self.path}: damaged while reading ({type(exc).__name__}: {exc})"
+                ) from None
+
+    def _read_indexed_metadata(self) -> dict[str, dict[str, str]]:
+        with self.path.open("rb") as stream:
+            try:
+                records = list(SeekingReader(stream, validate_crcs=True).iter_metadata())
+            except DAMAGE_ERRORS as exc:
+                raise RawLogError(f"{self.path}: damaged metadata ({exc})") from None
+        return {m.name: dict(m.metadata) for m in records}
+
+    def __repr__(self) -> str:
+        return f"RawLogReader({str(self.path)!r}, damage={self.damage!r})"
+
+
+def _is_known(type_name: str) -> bool:
+    try:
+        msgs.type_name(type_name)
+    except msgs.MessageError:
+        return False
+    return True
+
+
+def _check_file(path: Path) -> None:
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+    except FileNotFoundError:
+        raise RawLogError(f"raw log not found: {path}") from None
+    except IsADirectoryError:
+        raise RawLogError(f"raw log is a directory: {path}") from None
+    except OSError as exc:
+        raise RawLogError(f"cannot read raw log {path}: {exc.strerror}") from None
+    if not head:
+        raise RawLogError(f"raw log is empty: {path}")
+    if head != MCAP_MAGIC:
+        if MCAP_MAGIC.startswith(head):
+            raise RawLogError(f"raw log is cut inside the MCAP magic ({len(head)} bytes): {path}")
+        raise RawLogError(f"not an MCAP file (starts with {head[:8]!r}): {path}")

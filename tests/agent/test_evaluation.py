@@ -162,3 +162,18 @@ def test_malformed_line_names_file_and_line(tmp_path: Path, good: Path) -> None:
 def test_too_short_for_the_delta_is_an_error(good: Path) -> None:
     with pytest.raises(EvaluationError, match="no pose pairs 10 s apart"):
         run_eval(good, good, 10.0)
+
+
+def test_origin_aligned_ape_is_the_thesis_absolute_error() -> None:
+    """Thesis eq. 11-5: E_t = (OT_0⁻¹ OT_t)⁻¹ (P_0⁻¹ P_t)."""
+    rng = np.random.default_rng(3)
+    T_gt = _flight(_stamps(200))
+    T_est = se3.compose(
+        T_gt,
+        se3.from_rotvec_translation(rng.normal(0, 0.02, (200, 3)), rng.normal(0, 0.1, (200, 3))),
+    )
+    E = se3.relative(se3.relative(T_gt[0], T_gt), se3.relative(T_est[0], T_est))
+    errors = ape(T_gt, T_est, align=False)
+    trans_m = np.linalg.norm(E[:, :3, 3], axis=1)
+    assert errors.translation_m.rmse == pytest.approx(np.sqrt(np.mean(trans_m**2)), rel=1e-12)
+    assert errors.rotation_deg.max == pytest.approx(np.degrees(se3.rotation_angle_rad(E)).max())

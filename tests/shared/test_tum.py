@@ -85,3 +85,12 @@ def test_malformed_line_names_source_and_line(bad_line: str, reason: str) -> Non
     assert message.startswith("est.tum:4: ")
     assert reason in message
     assert "\n" not in message
+
+
+def test_the_first_bad_line_is_reported() -> None:
+    text = "1.0 0 0 0 0 0 0 1\n2.0 0 0 inf 0 0 0 1\n3.0 0 0 0 0 0 0\n"
+    with pytest.raises(TumFormatError, match=r"^x:2: NaN or infinite"):
+        parse_tum(text, source="x")
+    text = "1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n3.0 0 0 0 0 0 0 0\n"
+    with pytest.raises(TumFormatError, match=r"^x:2: timestamp does not increase"):
+        parse_tum(text, source="x")

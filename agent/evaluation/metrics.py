@@ -98,7 +98,10 @@ def rpe_pairs(
 ) -> npt.NDArray[np.intp]:
     """Index pairs ``(K, 2)`` with ``t_j − t_i ≈ delta_s`` (j the stamp nearest ``t_i + delta``).
 
-    Consecutive (default, like evo without ``--all_pairs``): the pairs chain, each starting where
+    evo (1.38) has no time unit for ``--delta`` (only f/m/d/r); seconds are the TUM benchmark's
+    ``--delta_unit s``. The pair shapes follow evo's frame mode:
+
+    consecutive (default, like evo without ``--all_pairs``): the pairs chain, each starting where
     the previous ended, ``(0, j1), (j1, j2), …``; on uniformly sampled stamps this equals evo's
     ``--delta <delta·rate> --delta_unit f``. ``all_pairs``: one pair per start index (overlapping),
     as the TUM benchmark's ``evaluate_rpe.py --fixed_delta`` and evo's ``--all_pairs``. A target

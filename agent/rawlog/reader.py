@@ -14,7 +14,7 @@ import logging
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
@@ -104,7 +104,9 @@ class RawLogReader:
         try:
             value = float(text)
         except ValueError:
-            raise RawLogError(f"{self.path}: calibration zero_angle_rad {text!r} is not a number")
+            raise RawLogError(
+                f"{self.path}: calibration zero_angle_rad {text!r} is not a number"
+            ) from None
         if not math.isfinite(value):
             raise RawLogError(f"{self.path}: calibration zero_angle_rad {text!r} is not finite")
         return value
@@ -135,7 +137,7 @@ class RawLogReader:
                 channel.topic, message.log_time, self._type_name(channel), message.data
             )
 
-    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, object]]:
+    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """``(topic, log_time_ns, message)`` decoded with :func:`shared.msgs.decode`.
 
         Without ``topics``, topics whose type ``shared.msgs`` does not know are skipped;
@@ -153,7 +155,9 @@ class RawLogReader:
             try:
                 msg = msgs.decode(raw.type_name, raw.data)
             except msgs.MessageDecodeError as exc:
-                raise RawLogError(f"{self.path}: {raw.topic} at {raw.log_time_ns} ns: {exc}")
+                raise RawLogError(
+                    f"{self.path}: {raw.topic} at {raw.log_time_ns} ns: {exc}"
+                ) from None
             yield raw.topic, raw.log_time_ns, msg
 
     # ------------------------------------------------------------ internals

@@ -10,7 +10,7 @@ from __future__ import annotations
 import heapq
 import logging
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import IO
 
@@ -111,7 +111,7 @@ def describe_damage(exc: BaseException, offset: int) -> str:
     return f"damaged record at byte {offset} ({type(exc).__name__}: {exc})"
 
 
-def _scan_chunk(result: ScanResult, offset: int, inner: list[object]) -> None:
+def _scan_chunk(result: ScanResult, offset: int, inner: Sequence[object]) -> None:
     start_ns = None
     for record in inner:
         if isinstance(record, Schema):

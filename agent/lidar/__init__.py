@@ -1,0 +1,1 @@
+"""LiDAR registration (thesis ch. 7): scans → ``base_link`` points → corner/surface features."""

@@ -1,0 +1,111 @@
+"""Configuration of registration, odometry and mapping: one pydantic model, documented defaults.
+
+``tam process --config cfg.yaml`` loads overrides from YAML; ``tam process --dump-config``
+prints the defaults; the effective configuration is saved beside every result.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from shared.errors import TamError
+
+
+class ConfigError(TamError):
+    """A configuration file that cannot be read or does not validate."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class RegistrationConfig(_Section):
+    """Scan → points → features (thesis ch. 7)."""
+
+    min_range_m: float = Field(0.5, description="ranges below are the airframe: dropped")
+    max_range_m: float = Field(30.0, description="ranges above are treated as no return")
+    window: int = Field(7, description="smoothness window of eq. 7-1 (odd, beams)")
+    sub_scans: int = Field(4, description="sub-scans per scan, features picked in each")
+    extreme_corners: int = Field(2, description="extreme corners per sub-scan")
+    corners: int = Field(20, description="corners (incl. extreme) per sub-scan")
+    extreme_surfaces: int = Field(4, description="extreme surfaces per sub-scan")
+    corner_smoothness: float = Field(0.005, description="c above: corner candidate")
+    corner_noise_floor_m: float = Field(
+        0.05, description="corner candidates also need c·|X| (mean offset, m) above ~4σ of noise"
+    )
+    surface_smoothness: float = Field(0.005, description="c below: surface candidate")
+    neighbour_suppression: int = Field(5, description="beams either side a pick suppresses")
+    occlusion_jump_m: float = Field(0.3, description="depth jump that marks an occluded edge")
+    occlusion_margin_beams: int = Field(5, description="beams dropped on the far side of a jump")
+    grazing_gap_factor: float = Field(
+        8.0, description="neighbour gap above factor·r·Δα on both sides: beam grazes the surface"
+    )
+
+
+class MatchingConfig(_Section):
+    """Correspondence search and the robust least-squares solve (thesis §8-2, §8-3)."""
+
+    extreme_only: bool = Field(
+        False,
+        description="sweep-to-sweep matching with extreme features only (the thesis); all "
+        "corners and downsampled surfaces are ~3x more accurate on the simulator",
+    )
+    neighbours: int = Field(5, description="target points per line/plane fit")
+    max_neighbour_distance_m: float = Field(1.0, description="farthest target point used in a fit")
+    max_residual_m: float = Field(0.2, description="correspondences farther are dropped")
+    huber_m: float = Field(0.02, description="Huber loss threshold")
+    correspondence_rounds: int = Field(4, description="correspondence searches per sweep")
+    solver_iterations: int = Field(2, description="Gauss-Newton steps per correspondence round")
+    point_sigma_m: float = Field(0.02, description="σ of a point-to-line/plane residual")
+    prior_sigma_rad: float = Field(0.02, description="RO prior: rotation increment σ per sweep")
+    prior_sigma_m: float = Field(0.1, description="RO prior: translation increment σ per sweep")
+    degeneracy_sigma_m: float = Field(
+        0.02,
+        description="directions the data fix worse than this σ (m, or rad at 1 m) keep RO",
+    )
+
+
+class MappingConfig(_Section):
+    """Local map of earlier corrected sweeps (beyond the thesis, ch. 12)."""
+
+    enabled: bool = True
+    voxel_corner_m: float = Field(0.2, description="voxel size of the corner map")
+    voxel_surface_m: float = Field(0.4, description="voxel size of the surface map")
+    radius_m: float = Field(40.0, description="half side of the map cube around the drone")
+    max_points: int = Field(200_000, description="bound on map size")
+    source_surface_voxel_m: float = Field(0.4, description="downsampling of sweep surfaces")
+
+
+class MotionConfig(_Section):
+    """No-motion detection (thesis 12-2 item 5)."""
+
+    still_translation_m: float = Field(0.01, description="sweep motion below: standing still")
+    still_rotation_rad: float = Field(0.002, description="sweep rotation below: standing still")
+
+
+class TamConfig(_Section):
+    """Everything registration, odometry and mapping read."""
+
+    registration: RegistrationConfig = RegistrationConfig()
+    matching: MatchingConfig = MatchingConfig()
+    mapping: MappingConfig = MappingConfig()
+    motion: MotionConfig = MotionConfig()
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(), sort_keys=False)
+
+    @classmethod
+    def from_yaml(cls, path: Path) -> TamConfig:
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"cannot read config {path}: {exc}") from exc
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(str(p) for p in first["loc"])
+            raise ConfigError(f"config {path}: {where}: {first['msg']}") from exc

@@ -1,0 +1,82 @@
+"""Correspondences of feature points to a target cloud: corner → line, surface → plane.
+
+Lines and planes are fitted to the k nearest target points (principal axes of their scatter),
+which needs no scan-line bookkeeping and rejects neighbourhoods that are not line- or plane-like.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+LINE_EIGEN_RATIO = 3.0
+"""A neighbourhood is a line when its largest scatter eigenvalue is this many times the next."""
+PLANE_EIGEN_RATIO = 0.1
+"""A neighbourhood is a plane when its smallest eigenvalue is below this fraction of the middle."""
+
+
+@dataclass(frozen=True, slots=True)
+class Geometry:
+    """Fitted primitives for the source points in ``index``: a point on it and a unit direction
+    (line direction for corners, plane normal for surfaces)."""
+
+    index: IntArray
+    centre: FloatArray
+    direction: FloatArray
+
+
+class TargetCloud:
+    """A target point set with its KD tree."""
+
+    def __init__(self, points: FloatArray) -> None:
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.tree = cKDTree(self.points) if len(self.points) else None
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def _neighbourhoods(
+    target: TargetCloud, query: FloatArray, k: int, max_distance_m: float
+) -> tuple[IntArray, FloatArray]:
+    """Indices of queries with ``k`` neighbours all within ``max_distance_m`` and those
+    neighbours ``(M, k, 3)``."""
+    if target.tree is None or len(target) < k or len(query) == 0:
+        return np.empty(0, dtype=np.int64), np.empty((0, k, 3))
+    dist, idx = target.tree.query(query, k=k, distance_upper_bound=max_distance_m)
+    ok = np.isfinite(dist[:, -1])
+    return np.flatnonzero(ok), target.points[idx[ok]]
+
+
+def _principal_axes(nbrs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    centre = nbrs.mean(axis=1)
+    d = nbrs - centre[:, None, :]
+    cov = np.einsum("mki,mkj->mij", d, d) / nbrs.shape[1]
+    eigval, eigvec = np.linalg.eigh(cov)  # ascending
+    return centre, eigval, eigvec
+
+
+def fit_lines(target: TargetCloud, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
+    """Line through the ``k`` nearest target corners of each query point."""
+    index, nbrs = _neighbourhoods(target, query, k, max_distance_m)
+    if index.size == 0:
+        return Geometry(index, np.empty((0, 3)), np.empty((0, 3)))
+    centre, eigval, eigvec = _principal_axes(nbrs)
+    ok = eigval[:, 2] > LINE_EIGEN_RATIO * eigval[:, 1]
+    return Geometry(index[ok], centre[ok], eigvec[ok, :, 2])
+
+
+def fit_planes(target: TargetCloud, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
+    """Plane through the ``k`` nearest target surface points of each query point."""
+    index, nbrs = _neighbourhoods(target, query, k, max_distance_m)
+    if index.size == 0:
+        return Geometry(index, np.empty((0, 3)), np.empty((0, 3)))
+    centre, eigval, eigvec = _principal_axes(nbrs)
+    ok = eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
+    return Geometry(index[ok], centre[ok], eigvec[ok, :, 0])

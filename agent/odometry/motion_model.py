@@ -1,0 +1,60 @@
+"""The per-sweep correction model: a constant-velocity correction of RO over the sweep.
+
+Within a sweep, ``T_odom_base(t) = D(s)·C_start·T_ro(t)`` where ``s = (t − t0)/(t1 − t0)`` and
+``D(s)`` rotates by ``s·ω`` about the predicted drone position ``c0`` at the sweep's end and
+translates by ``s·v`` (thesis eq. 8-5/8-6: the correction grows linearly over the sweep, while
+RO itself carries the fast motion). ``ξ = (ω, v)`` (rad, m) is what odometry estimates; at the end
+of the sweep the accumulated correction is ``C_end = D(1)·C_start``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def correction_matrix(xi: FloatArray, pivot: FloatArray, s: float = 1.0) -> FloatArray:
+    """``D(s)`` as a 4×4 matrix: ``x ↦ pivot + R(s·ω)(x − pivot) + s·v``."""
+    R = Rotation.from_rotvec(s * xi[:3]).as_matrix()
+    D = np.eye(4)
+    D[:3, :3] = R
+    D[:3, 3] = pivot - R @ pivot + s * xi[3:]
+    return D
+
+
+def correction_matrices(xi: FloatArray, pivot: FloatArray, s: FloatArray) -> FloatArray:
+    """``D(s)`` for many ``s`` at once: ``(M, 4, 4)``."""
+    R = Rotation.from_rotvec(s[:, None] * xi[None, :3]).as_matrix()
+    D = np.broadcast_to(np.eye(4), (s.size, 4, 4)).copy()
+    D[:, :3, :3] = R
+    D[:, :3, 3] = pivot - R @ pivot + s[:, None] * xi[None, 3:]
+    return D
+
+
+@dataclass(frozen=True, slots=True)
+class SweepCorrection:
+    """The estimated correction of one sweep (see the module docstring)."""
+
+    t0_ns: int
+    t1_ns: int
+    C_start: FloatArray
+    xi: FloatArray
+    pivot: FloatArray
+
+    @property
+    def C_end(self) -> FloatArray:
+        return correction_matrix(self.xi, self.pivot) @ self.C_start
+
+    def fraction(self, t_ns: npt.ArrayLike) -> FloatArray:
+        span = max(self.t1_ns - self.t0_ns, 1)
+        return np.clip((np.asarray(t_ns, dtype=np.float64) - self.t0_ns) / span, 0.0, 1.0)
+
+    def corrections_at(self, t_ns: npt.ArrayLike) -> FloatArray:
+        """``D(s(t))·C_start`` at the given times, ``(M, 4, 4)``."""
+        s = np.atleast_1d(self.fraction(t_ns))
+        return correction_matrices(self.xi, self.pivot, s) @ self.C_start

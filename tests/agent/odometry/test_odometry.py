@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent.lidar.encoder import EncoderTrack
+from agent.lidar.sweeps import SweepAssembler
+from agent.odometry.config import MappingConfig, TamConfig
+from agent.odometry.tracker import LidarOdometry
+from shared import se3
+from tests.agent.odometry.room import START_NS, T_BASE_MOUNT, simulate_scans
+
+VELOCITY_M_S = np.array([0.3, -0.15, 0.05])
+YAW_RATE_RAD_S = np.deg2rad(10.0)
+RO_DRIFT_M_S = np.array([0.05, 0.04, -0.02])
+RO_YAW_DRIFT_RAD_S = np.deg2rad(1.0)
+
+
+def truth(t_ns: np.ndarray) -> np.ndarray:
+    dt = (np.asarray(t_ns, dtype=np.float64) - START_NS) / 1e9
+    rotvec = np.zeros((dt.size, 3))
+    rotvec[:, 2] = 0.2 + YAW_RATE_RAD_S * dt
+    return se3.from_rotvec_translation(
+        rotvec, np.array([0.5, 0.3, 1.4]) + dt[:, None] * VELOCITY_M_S
+    )
+
+
+def ro(t_ns: np.ndarray, drift_from_ns: int) -> np.ndarray:
+    """Truth until ``drift_from_ns``, then a growing position and yaw error (a drifting FC)."""
+    dt = np.maximum(0.0, (np.asarray(t_ns, dtype=np.float64) - drift_from_ns) / 1e9)
+    err_rotvec = np.zeros((dt.size, 3))
+    err_rotvec[:, 2] = RO_YAW_DRIFT_RAD_S * dt
+    T_err = se3.from_rotvec_translation(err_rotvec, dt[:, None] * RO_DRIFT_M_S)
+    return se3.compose(T_err, truth(t_ns))
+
+
+@pytest.mark.parametrize("mapping", [False, True])
+def test_known_motion_between_two_sweeps_is_recovered(mapping: bool) -> None:
+    scans, enc_t, enc_raw = simulate_scans(truth, 90, noise_m=0.005, seed=3)
+    encoder = EncoderTrack()
+    encoder.append(enc_t, enc_raw)
+    config = TamConfig(mapping=MappingConfig(enabled=mapping))
+    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
+    sweeps = [s for scan in scans for s in assembler.add_scan(scan)]
+    assert len(sweeps) == 2
+    odom = LidarOdometry(config)
+    ro_t = START_NS + np.arange(0, 2_500_000_000, 10_000_000)
+    odom.ro.append(ro_t, ro(ro_t, drift_from_ns=sweeps[0].t1_ns))
+    for sweep in sweeps:
+        result = odom.process(sweep)
+    t_end = sweeps[1].t1_ns
+    T_true = truth(np.array([t_end]))[0]
+    T_ro = ro(np.array([t_end]), sweeps[0].t1_ns)[0]
+    err = se3.relative(T_true, result.T_odom_base_end)
+    err_ro = se3.relative(T_true, T_ro)
+    assert np.linalg.norm(err_ro[:3, 3]) > 0.04  # RO really is off: the test can fail
+    assert np.linalg.norm(err[:3, 3]) < 0.01
+    assert np.rad2deg(se3.rotation_angle_rad(err)) < 0.1
+    # 100 Hz output: poses in the middle of the sweep follow the truth too
+    mid = np.array([(sweeps[1].t0_ns + t_end) // 2])
+    err_mid = se3.relative(truth(mid)[0], odom.corrected_poses(mid)[0])
+    assert np.linalg.norm(err_mid[:3, 3]) < 0.01

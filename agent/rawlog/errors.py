@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from shared.errors import TamError
 
-class RawLogError(Exception):
+
+class RawLogError(TamError):
     """A raw log that cannot be written or read; the message is one line for the operator."""

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from shared.errors import TamError
 
-class MessageError(Exception):
+
+class MessageError(TamError):
     """Root of every error raised by :mod:`shared.msgs`."""
 
 

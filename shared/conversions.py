@@ -1,0 +1,138 @@
+"""Conversions between numpy poses/scans and the ROS 2 messages of DESIGN §4 (pure functions).
+
+Poses are ``T_parent_child`` 4×4 matrices (see :mod:`shared.se3`); quaternions are xyzw.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from shared import msgs, se3
+
+FloatArray = npt.NDArray[np.float64]
+
+FRAME_ODOM = "odom"
+FRAME_BASE = "base_link"
+FRAME_LASER_MOUNT = "laser_mount"
+FRAME_LASER = "laser"
+JOINT_LASER_SPIN = "laser_spin"
+
+HOKUYO_BEAMS = 1081
+HOKUYO_ANGLE_MIN_RAD = float(np.deg2rad(-135.0))
+HOKUYO_ANGLE_INCREMENT_RAD = float(np.deg2rad(0.25))
+HOKUYO_SCAN_TIME_S = 0.025
+HOKUYO_TIME_INCREMENT_S = HOKUYO_SCAN_TIME_S / 1440.0
+HOKUYO_RANGE_MIN_M = 0.1
+HOKUYO_RANGE_MAX_M = 30.0
+
+
+def pose_msg(T: FloatArray) -> msgs.Pose:
+    t, q = se3.to_translation_quaternion(T)
+    return msgs.Pose(
+        position=msgs.Point(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+        orientation=msgs.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+    )
+
+
+def pose_matrix(pose: msgs.Pose) -> FloatArray:
+    p, q = pose.position, pose.orientation
+    return se3.from_translation_quaternion([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+
+
+def transform_matrix(tf: msgs.Transform) -> FloatArray:
+    t, q = tf.translation, tf.rotation
+    return se3.from_translation_quaternion([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+
+
+def _vector3(v: npt.ArrayLike) -> msgs.Vector3:
+    a = np.asarray(v, dtype=np.float64)
+    return msgs.Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2]))
+
+
+def header(stamp_ns: int, frame_id: str) -> msgs.Header:
+    return msgs.Header(stamp=msgs.Time.from_ns(stamp_ns), frame_id=frame_id)
+
+
+def laser_scan_msg(stamp_ns: int, ranges_m: npt.ArrayLike) -> msgs.LaserScan:
+    """A UTM-30LX ``LaserScan``: stamp = beam 0, per-beam ``time_increment`` (DESIGN §4)."""
+    ranges = np.asarray(ranges_m, dtype=np.float32)
+    return msgs.LaserScan(
+        header=header(stamp_ns, FRAME_LASER),
+        angle_min=HOKUYO_ANGLE_MIN_RAD,
+        angle_max=HOKUYO_ANGLE_MIN_RAD + (ranges.size - 1) * HOKUYO_ANGLE_INCREMENT_RAD,
+        angle_increment=HOKUYO_ANGLE_INCREMENT_RAD,
+        time_increment=HOKUYO_TIME_INCREMENT_S,
+        scan_time=HOKUYO_SCAN_TIME_S,
+        range_min=HOKUYO_RANGE_MIN_M,
+        range_max=HOKUYO_RANGE_MAX_M,
+        ranges=ranges,
+    )
+
+
+def joint_state_msg(stamp_ns: int, position_rad: float, velocity_rad_s: float) -> msgs.JointState:
+    return msgs.JointState(
+        header=header(stamp_ns, ""),
+        name=[JOINT_LASER_SPIN],
+        position=np.array([position_rad]),
+        velocity=np.array([velocity_rad_s]),
+        effort=np.empty(0),
+    )
+
+
+def odometry_msg(
+    stamp_ns: int,
+    T_odom_base: FloatArray,
+    linear_velocity_base: npt.ArrayLike = (0.0, 0.0, 0.0),
+    angular_velocity_base: npt.ArrayLike = (0.0, 0.0, 0.0),
+) -> msgs.Odometry:
+    """``odom`` → ``base_link`` odometry; twist in ``base_link`` (REP-105)."""
+    return msgs.Odometry(
+        header=header(stamp_ns, FRAME_ODOM),
+        child_frame_id=FRAME_BASE,
+        pose=msgs.PoseWithCovariance(pose=pose_msg(T_odom_base)),
+        twist=msgs.TwistWithCovariance(
+            twist=msgs.Twist(
+                linear=_vector3(linear_velocity_base), angular=_vector3(angular_velocity_base)
+            )
+        ),
+    )
+
+
+def pose_stamped_msg(stamp_ns: int, T_odom_base: FloatArray) -> msgs.PoseStamped:
+    return msgs.PoseStamped(header=header(stamp_ns, FRAME_ODOM), pose=pose_msg(T_odom_base))
+
+
+def imu_msg(
+    stamp_ns: int,
+    R_odom_base: FloatArray,
+    angular_velocity_base: npt.ArrayLike,
+    linear_acceleration_base: npt.ArrayLike,
+) -> msgs.Imu:
+    T = np.eye(4)
+    T[:3, :3] = R_odom_base
+    _, q = se3.to_translation_quaternion(T)
+    return msgs.Imu(
+        header=header(stamp_ns, FRAME_BASE),
+        orientation=msgs.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+        angular_velocity=_vector3(angular_velocity_base),
+        linear_acceleration=_vector3(linear_acceleration_base),
+    )
+
+
+def tf_static_msg(stamp_ns: int, T_base_mount: FloatArray) -> msgs.TFMessage:
+    t, q = se3.to_translation_quaternion(T_base_mount)
+    return msgs.TFMessage(
+        transforms=[
+            msgs.TransformStamped(
+                header=header(stamp_ns, FRAME_BASE),
+                child_frame_id=FRAME_LASER_MOUNT,
+                transform=msgs.Transform(
+                    translation=_vector3(t),
+                    rotation=msgs.Quaternion(
+                        x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+                    ),
+                ),
+            )
+        ]
+    )

@@ -1,0 +1,127 @@
+"""Flight controller: dead-reckoned pose (RO) that drifts like a real one, and IMU readings.
+
+RO integrates the body-frame velocity (truth + white noise + random-walk bias) through its own
+attitude estimate: yaw drifts (bias + random walk), roll/pitch carry a small bounded error.
+Height comes from a barometer with a slow random-walk bias. Tuned so a 180 s orbit drifts
+≈ 1–2 m APE RMSE (thesis Table 11-1: 1.6 m). Processed in chunks; state carries over.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from agent.sim.primitives import FloatArray
+from agent.sim.trajectory import GRAVITY_M_S2, LoopTrajectory
+
+FC_RATE_HZ = 100.0
+FC_PERIOD_S = 1.0 / FC_RATE_HZ
+
+
+@dataclass(frozen=True)
+class FcNoise:
+    """Drift and noise magnitudes of the flight controller's estimates."""
+
+    velocity_white_m_s: float = 0.03
+    velocity_bias_walk_m_s_per_sqrt_s: float = 0.0015
+    yaw_bias_rad_s: float = float(np.deg2rad(0.5) / 60.0)
+    yaw_walk_rad_per_sqrt_s: float = float(np.deg2rad(0.05))
+    tilt_error_rad: float = float(np.deg2rad(0.2))
+    tilt_error_time_constant_s: float = 5.0
+    height_bias_walk_m_per_sqrt_s: float = 0.01
+    gyro_white_rad_s: float = 0.002
+    gyro_bias_rad_s: float = 0.0005
+    accel_white_m_s2: float = 0.05
+
+
+@dataclass(frozen=True)
+class FcChunk:
+    """RO, IMU and truth at the FC sample times of one chunk (arrays with N rows)."""
+
+    times_s: FloatArray
+    T_odom_base_true: FloatArray
+    T_odom_base_ro: FloatArray
+    linear_velocity_base: FloatArray
+    angular_velocity_base: FloatArray
+    linear_acceleration_base: FloatArray
+
+
+class FlightControllerModel:
+    """Produces :class:`FcChunk` for consecutive time spans; call spans in order."""
+
+    def __init__(
+        self, trajectory: LoopTrajectory, rng: np.random.Generator, noise: FcNoise | None = None
+    ) -> None:
+        self._trajectory = trajectory
+        self._rng = rng
+        self._noise = noise or FcNoise()
+        self._next_index = 0
+        self._position_xy = trajectory.poses(np.zeros(1))[0][0, :2].copy()
+        self._velocity_bias = np.zeros(3)
+        yaw_sign = rng.choice([-1.0, 1.0])
+        self._yaw_bias = yaw_sign * self._noise.yaw_bias_rad_s * rng.uniform(0.5, 1.5)
+        self._yaw_error = 0.0
+        self._tilt_error = np.zeros(2)
+        self._height_bias = 0.0
+        self._gyro_bias = rng.normal(0.0, self._noise.gyro_bias_rad_s, 3)
+
+    def next_chunk(self, end_s: float) -> FcChunk:
+        """Samples at k·10 ms from where the last chunk stopped up to (excluding) ``end_s``."""
+        last = int(np.ceil(end_s * FC_RATE_HZ - 1e-9))
+        index = np.arange(self._next_index, max(last, self._next_index))
+        self._next_index = int(index[-1]) + 1 if index.size else self._next_index
+        times = index * FC_PERIOD_S
+        n, nz, rng, dt = times.size, self._noise, self._rng, FC_PERIOD_S
+        truth = self._trajectory.state(times)
+        sqrt_dt = np.sqrt(dt)
+
+        yaw_steps = self._yaw_bias * dt + nz.yaw_walk_rad_per_sqrt_s * sqrt_dt * rng.normal(size=n)
+        yaw_error = self._yaw_error + np.cumsum(yaw_steps)
+        bias_steps = nz.velocity_bias_walk_m_s_per_sqrt_s * sqrt_dt * rng.normal(size=(n, 3))
+        velocity_bias = self._velocity_bias + np.cumsum(bias_steps, axis=0)
+        height_steps = nz.height_bias_walk_m_per_sqrt_s * sqrt_dt * rng.normal(size=n)
+        height_bias = self._height_bias + np.cumsum(height_steps)
+        tilt = self._tilt_series(n)
+
+        R_yaw = Rotation.from_euler("z", yaw_error[:, None]).as_matrix()
+        R_tilt = Rotation.from_euler("xy", tilt).as_matrix()
+        R_ro = R_yaw @ truth.R_odom_base @ R_tilt
+        v_base_true = np.einsum("nji,nj->ni", truth.R_odom_base, truth.velocity)
+        v_base_ro = v_base_true + velocity_bias + nz.velocity_white_m_s * rng.normal(size=(n, 3))
+        v_odom_ro = np.einsum("nij,nj->ni", R_ro, v_base_ro)
+        xy = self._position_xy + np.cumsum(v_odom_ro[:, :2] * dt, axis=0) - v_odom_ro[:1, :2] * dt
+        if n:
+            self._position_xy = xy[-1] + v_odom_ro[-1, :2] * dt
+            self._yaw_error, self._height_bias = float(yaw_error[-1]), float(height_bias[-1])
+            self._velocity_bias = velocity_bias[-1]
+
+        T_ro = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+        T_ro[:, :3, :3] = R_ro
+        T_ro[:, :2, 3] = xy
+        T_ro[:, 2, 3] = truth.position[:, 2] + height_bias
+        gyro = (
+            truth.angular_velocity_base
+            + self._gyro_bias
+            + nz.gyro_white_rad_s * rng.normal(size=(n, 3))
+        )
+        specific_force = truth.acceleration + np.array([0.0, 0.0, GRAVITY_M_S2])
+        accel = np.einsum("nji,nj->ni", truth.R_odom_base, specific_force)
+        accel += nz.accel_white_m_s2 * rng.normal(size=(n, 3))
+        return FcChunk(times, truth.T_odom_base, T_ro, v_base_ro, gyro, accel)
+
+    def _tilt_series(self, n: int) -> FloatArray:
+        """Roll/pitch estimate error: an Ornstein–Uhlenbeck process per axis (n, 2) rad."""
+        nz, dt = self._noise, FC_PERIOD_S
+        decay = np.exp(-dt / nz.tilt_error_time_constant_s)
+        kick = nz.tilt_error_rad * np.sqrt(1.0 - decay**2)
+        out = np.empty((n, 2))
+        state = self._tilt_error
+        shocks = kick * self._rng.normal(size=(n, 2))
+        powers = decay ** np.arange(1, n + 1)
+        # x_k = decay^k x_0 + Σ_j decay^(k-j) e_j, evaluated as a scaled cumulative sum.
+        out[:] = powers[:, None] * (state + np.cumsum(shocks / powers[:, None], axis=0))
+        if n:
+            self._tilt_error = out[-1]
+        return out

@@ -7,6 +7,7 @@ which needs no scan-line bookkeeping and rejects neighbourhoods that are not lin
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -19,6 +20,11 @@ LINE_EIGEN_RATIO = 3.0
 """A neighbourhood is a line when its largest scatter eigenvalue is this many times the next."""
 PLANE_EIGEN_RATIO = 0.1
 """A neighbourhood is a plane when its smallest eigenvalue is below this fraction of the middle."""
+MAX_PLANE_THICKNESS_M = 0.04
+"""...and its scatter along the normal is below this (not an edge or a strongly curved patch)."""
+PLANE_SPREAD_RATIO = 0.05
+"""...and its middle eigenvalue at least this fraction of the largest: the points span two
+directions, not one scan line (thesis §8-2: "not all on one scan line")."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,6 +37,12 @@ class Geometry:
     direction: FloatArray
 
 
+class PlaneTarget(Protocol):
+    """Anything surface points can be matched to."""
+
+    def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry: ...
+
+
 class TargetCloud:
     """A target point set with its KD tree."""
 
@@ -40,6 +52,12 @@ class TargetCloud:
 
     def __len__(self) -> int:
         return len(self.points)
+
+    def fit_lines(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
+        return fit_lines(self, query, k, max_distance_m)
+
+    def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
+        return fit_planes(self, query, k, max_distance_m)
 
 
 def _neighbourhoods(
@@ -78,5 +96,8 @@ def fit_planes(target: TargetCloud, query: FloatArray, k: int, max_distance_m: f
     if index.size == 0:
         return Geometry(index, np.empty((0, 3)), np.empty((0, 3)))
     centre, eigval, eigvec = _principal_axes(nbrs)
-    ok = eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
+    ok = (eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]) & (
+        eigval[:, 1] > PLANE_SPREAD_RATIO * eigval[:, 2]
+    )
+    ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
     return Geometry(index[ok], centre[ok], eigvec[ok, :, 0])

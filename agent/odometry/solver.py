@@ -18,7 +18,7 @@ import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 from agent.odometry.config import MatchingConfig
-from agent.odometry.correspondences import Geometry, TargetCloud, fit_lines, fit_planes
+from agent.odometry.correspondences import Geometry, PlaneTarget, TargetCloud
 
 FloatArray = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
@@ -73,7 +73,7 @@ def solve_correction(
     corners: SourcePoints,
     surfaces: SourcePoints,
     target_corners: TargetCloud,
-    target_surfaces: TargetCloud,
+    target_surfaces: PlaneTarget,
     pivot: FloatArray,
     config: MatchingConfig,
     xi_init: FloatArray | None = None,
@@ -90,8 +90,8 @@ def solve_correction(
         p_c, _ = _moved(corners, xi, pivot)
         p_s, _ = _moved(surfaces, xi, pivot)
         k, dmax = config.neighbours, config.max_neighbour_distance_m
-        lines = fit_lines(target_corners, p_c, k, dmax)
-        planes = fit_planes(target_surfaces, p_s, k, dmax)
+        lines = target_corners.fit_lines(p_c, k, dmax)
+        planes = target_surfaces.fit_planes(p_s, k, dmax)
         for _ in range(config.solver_iterations):
             p_c, a_c = _moved(corners, xi, pivot)
             p_s, a_s = _moved(surfaces, xi, pivot)
@@ -112,7 +112,7 @@ def solve_correction(
             H_scaled = scale @ H_data @ scale
             eigval, eigvec = np.linalg.eigh(H_scaled)
             min_eig = float(eigval[0])
-            logger.debug("n=%d rms=%.4f xi=%s", count, rms, np.round(xi, 4))
+            logger.debug("n=%d rms=%.4f xi=%s eig=%s", count, rms, np.round(xi, 4), eigval)
             weak = eigval < 1.0 / config.degeneracy_sigma_m**2
             degenerate = int(np.count_nonzero(weak))
             step = -np.linalg.solve(H_data + prior, g)

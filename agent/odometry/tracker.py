@@ -23,15 +23,14 @@ from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
 from agent.odometry.local_map import LocalMap
 from agent.odometry.motion_model import SweepCorrection, correction_matrices, correction_matrix
+from agent.odometry.organized import OrganizedCloud
 from agent.odometry.pose_track import PoseTrack
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
-from agent.odometry.voxel import voxel_downsample, voxel_first_indices
+from agent.odometry.voxel import voxel_first_indices
 
 FloatArray = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
 
-PREVIOUS_SURFACE_VOXEL_M = 0.2
-"""Downsampling of the previous sweep's surfaces used as the odometry target."""
 CLOUD_VOXEL_M = 0.1
 """Downsampling of the corrected sweep cloud kept for display and export."""
 HISTORY_SWEEPS = 4
@@ -114,7 +113,7 @@ class LidarOdometry:
     ro: PoseTrack = field(default_factory=PoseTrack)
     corrections: deque[SweepCorrection] = field(default_factory=deque)
     keep_all_corrections: bool = True
-    _previous: tuple[TargetCloud, TargetCloud] | None = None
+    _previous: tuple[TargetCloud, OrganizedCloud] | None = None
     _map: LocalMap | None = None
     _recent_clouds: deque[FloatArray] = field(default_factory=lambda: deque(maxlen=HISTORY_SWEEPS))
 
@@ -188,13 +187,16 @@ class LidarOdometry:
             T = correction_matrices(xi, pivot, s) @ C_start @ self.ro.at(t)
             return _transform(T, p_base)
 
+        def corrected_grid(sweep: Sweep) -> FloatArray:
+            valid = np.isfinite(sweep.ranges_m)
+            grid = np.full(sweep.points_base.shape, np.nan)
+            grid[valid] = corrected(sweep.points_base[valid], sweep.beam_dt_ns[valid] + t0)
+            return grid
+
         corners_odom = corrected(feats.corner_base, feats.corner_t)
         surfaces_odom = corrected(feats.surface_base, feats.surface_t)
         cloud_odom = corrected(feats.cloud_base, feats.cloud_t)
-        self._previous = (
-            TargetCloud(corners_odom),
-            TargetCloud(voxel_downsample(surfaces_odom, PREVIOUS_SURFACE_VOXEL_M)),
-        )
+        self._previous = (TargetCloud(corners_odom), OrganizedCloud(corrected_grid(sweep)))
         T_end_final = correction.C_end @ self.ro.at(t1)[0]
         if self._map is not None and not still:
             self._map.insert(corners_odom, surfaces_odom, T_end_final[:3, 3])

@@ -25,8 +25,8 @@ class FcNoise:
     """Drift and noise magnitudes of the flight controller's estimates."""
 
     velocity_white_m_s: float = 0.03
-    velocity_bias_walk_m_s_per_sqrt_s: float = 0.0015
-    yaw_bias_rad_s: float = float(np.deg2rad(0.5) / 60.0)
+    velocity_bias_walk_m_s_per_sqrt_s: float = 0.0045
+    yaw_bias_rad_s: float = float(np.deg2rad(1.5) / 60.0)
     yaw_walk_rad_per_sqrt_s: float = float(np.deg2rad(0.05))
     tilt_error_rad: float = float(np.deg2rad(0.2))
     tilt_error_time_constant_s: float = 5.0

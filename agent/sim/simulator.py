@@ -36,9 +36,13 @@ logger = logging.getLogger(__name__)
 DEFAULT_START_NS = 1_767_225_600 * NS_PER_S
 """2026-01-01T00:00:00Z."""
 CHUNK_S = 1.0
+OWN_BODY_RANGE_M = 0.5
+"""Returns shorter than this are the drone's own legs (downstream drops them too)."""
 SCAN_PHASE_S = 0.0031
 """Beam 0 of the first scan, after the start (the sensors are not phase-locked)."""
-_STREAM_SERVO, _STREAM_ENCODER, _STREAM_FC, _STREAM_LIDAR = range(4)
+SCANS_PER_SWEEP = 40
+"""A half turn of the servo at π rad/s: one sweep, ≈ 1 s."""
+_STREAM_SERVO, _STREAM_ENCODER, _STREAM_FC, _STREAM_LIDAR, _STREAM_SWEEP = range(5)
 
 
 class HangarSimulator:
@@ -157,3 +161,19 @@ class HangarSimulator:
         truth = self.beam_truth(scan)
         ranges = np.where(scan.ranges > 0, scan.ranges, np.inf).astype(np.float64)
         return lg.scan_points_odom(ranges, truth.T_odom_base, truth.theta_rad)
+
+    def sweep_points_odom(self, start_s: float, n_scans: int = SCANS_PER_SWEEP) -> FloatArray:
+        """Points (M, 3) in odom of ``n_scans`` consecutive noisy scans from ``start_s`` (s since
+        the start), placed with the true poses and θ; own-body returns (< 0.5 m) left out.
+
+        Draws noise from its own stream, so it does not disturb :meth:`events`.
+        """
+        rng = np.random.default_rng([self._seed, _STREAM_SWEEP, round(start_s * 1000)])
+        times = self.scan_times_s(start_s, start_s + n_scans * lg.SCAN_PERIOD_S)[:n_scans]
+        clouds = []
+        for t in times.tolist():
+            ranges = self.lidar.measure(t, rng).astype(np.float64)
+            ranges[~(ranges >= OWN_BODY_RANGE_M)] = np.inf
+            truth = self.lidar.beam_truth(t)
+            clouds.append(lg.scan_points_odom(ranges, truth.T_odom_base, truth.theta_rad))
+        return np.concatenate([np.zeros((0, 3)), *clouds])

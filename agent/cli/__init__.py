@@ -1,0 +1,7 @@
+"""The ``tam`` command line (DESIGN §2). Argument parsing lives here and nowhere else."""
+
+from __future__ import annotations
+
+from agent.cli.main import main
+
+__all__ = ["main"]

@@ -1,0 +1,5 @@
+"""``python -m agent.cli`` is the ``tam`` command."""
+
+from agent.cli.main import run
+
+run()

@@ -1,0 +1,96 @@
+"""Handlers of the ``tam`` subcommands: parse nothing, call library code, print results."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from shared.errors import TamError
+
+
+class UsageError(TamError):
+    """A command-line value that is out of range or inconsistent."""
+
+
+def sim(args: argparse.Namespace) -> int:
+    from agent.sim.runner import write_sim_log
+
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out {out} is a directory")
+    counts = write_sim_log(
+        args.scenario, args.duration, args.seed, out, progress=not args.no_progress
+    )
+    total = sum(counts.values())
+    print(f"wrote {out}: {total} messages ({args.scenario}, {args.duration:g} s, seed {args.seed})")
+    return 0
+
+
+def scenarios(args: argparse.Namespace) -> int:
+    from agent.sim.scenarios import SCENARIOS
+
+    for name, scenario in sorted(SCENARIOS.items()):
+        print(f"{name:12s} {scenario.description}")
+    return 0
+
+
+def dump(args: argparse.Namespace) -> int:
+    from agent.offline.log_data import load_poses, write_tum
+    from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_GROUND_TRUTH
+
+    if not args.gt_out and not args.ro_out:
+        raise UsageError("nothing to do: give --gt-out and/or --ro-out")
+    raw = Path(args.raw)
+    for out, topic in ((args.gt_out, TOPIC_GROUND_TRUTH), (args.ro_out, TOPIC_FC_ODOMETRY)):
+        if out:
+            series = load_poses(raw, topic)
+            write_tum(Path(out), series)
+            print(f"wrote {out}: {len(series)} poses from {topic}")
+    return 0
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    from agent.evaluation.cli import run_eval
+
+    if not args.delta > 0:
+        raise UsageError(f"--delta must be positive, got {args.delta}")
+    print(run_eval(Path(args.gt), Path(args.est), args.delta))
+    sys.stdout.flush()
+    return 0
+
+
+def process(args: argparse.Namespace) -> int:
+    from agent.odometry.config import TamConfig
+    from agent.offline.log_data import load_raw_log, write_tum
+    from agent.offline.process import process_log
+
+    if args.print_config:
+        print(TamConfig().to_yaml(), end="")
+        return 0
+    if not args.raw or not args.out:
+        raise UsageError("need a raw log and --out (see tam process --help)")
+    config = TamConfig.from_yaml(Path(args.config)) if args.config else TamConfig()
+    out = Path(args.out)
+    data = load_raw_log(Path(args.raw))
+    if data.damage:
+        print(f"warning: {data.damage}; processing what was readable", file=sys.stderr)
+    result = process_log(data, config, progress=not args.no_progress)
+    write_tum(out, result.trajectory)
+    config_path = out.with_suffix(".config.yaml")
+    try:
+        config_path.write_text(config.to_yaml())
+    except OSError as exc:
+        raise UsageError(f"cannot write {config_path}: {exc.strerror}") from None
+    if args.ro_out:
+        write_tum(Path(args.ro_out), data.ro)
+    if args.gt_out:
+        if not len(data.ground_truth):
+            raise UsageError("--gt-out: this log has no /ground_truth/pose")
+        write_tum(Path(args.gt_out), data.ground_truth)
+    print(
+        f"wrote {out}: {len(result.trajectory)} poses, {len(result.sweeps)} sweeps; "
+        f"{result.ms_per_sweep:.1f} ms per sweep (median), "
+        f"{result.real_time_factor:.1f}x real time"
+    )
+    return 0

@@ -1,0 +1,124 @@
+"""``tam`` entry point: builds the parser, dispatches, turns user errors into one-line exits."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable, Sequence
+
+from agent.cli import commands
+from shared.errors import TamError
+
+EXIT_USER_ERROR = 2
+EXIT_NOT_AVAILABLE = 3
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class NotAvailableYet(TamError):
+    """A subcommand of the contract that this version does not implement yet."""
+
+
+def _not_available(issue: int) -> Handler:
+    def handler(args: argparse.Namespace) -> int:
+        raise NotAvailableYet(f"not available yet (tracked in issue #{issue})")
+
+    return handler
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tam",
+        description="TAM: LiDAR localisation of a hangar-inspection drone, and its ground station.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("demo", help="simulated drone + agent + server on this machine")
+    p.add_argument("--port", type=int, default=8000)
+    p.set_defaults(handler=_not_available(4))
+
+    p = sub.add_parser("sim", help="write a simulated raw log with ground truth")
+    p.add_argument("--duration", type=float, required=True, help="seconds of flight to simulate")
+    p.add_argument("--seed", type=int, default=0, help="random seed (reproducible logs)")
+    p.add_argument("--out", required=True, help="output raw log (.mcap)")
+    p.add_argument("--scenario", default="orbit", help="scenario name (see --list-scenarios)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=commands.sim)
+
+    p = sub.add_parser("scenarios", help="list the simulator's scenarios")
+    p.set_defaults(handler=commands.scenarios)
+
+    p = sub.add_parser("agent", help="run the onboard agent")
+    p.add_argument("--sim", action="store_true", help="use the built-in simulator as sensors")
+    p.add_argument("--lidar", metavar="DEV")
+    p.add_argument("--motor", metavar="DEV")
+    p.add_argument("--fc", metavar="SRC")
+    p.add_argument("--camera", metavar="SRC")
+    p.set_defaults(handler=_not_available(4))
+
+    p = sub.add_parser("server", help="run the ground station server")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.set_defaults(handler=_not_available(4))
+
+    p = sub.add_parser("process", help="offline registration + odometry over a raw log")
+    p.add_argument("raw", nargs="?", help="raw log (.mcap)")
+    p.add_argument("--out", help="corrected trajectory (.tum); its configuration beside it")
+    p.add_argument("--ro-out", help="also write the flight controller's odometry (.tum)")
+    p.add_argument("--gt-out", help="also write the ground truth, if the log has it (.tum)")
+    p.add_argument("--config", help="YAML overrides of the configuration")
+    p.add_argument("--print-config", action="store_true", help="print the defaults as YAML")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=commands.process)
+
+    p = sub.add_parser("dump", help="write a raw log's ground truth and/or RO poses as .tum")
+    p.add_argument("raw", help="raw log (.mcap)")
+    p.add_argument("--gt-out", help="ground truth /ground_truth/pose (.tum)")
+    p.add_argument("--ro-out", help="flight controller odometry /fc/odometry (.tum)")
+    p.set_defaults(handler=commands.dump)
+
+    p = sub.add_parser("eval", help="APE and RPE of an estimate against ground truth (TUM)")
+    p.add_argument("--gt", required=True, help="ground truth (.tum)")
+    p.add_argument("--est", required=True, help="estimated trajectory (.tum)")
+    p.add_argument("--delta", type=float, default=1.0, help="RPE interval in seconds")
+    p.set_defaults(handler=commands.evaluate)
+
+    p = sub.add_parser("calibrate", help="estimate the laser zero angle from a raw log")
+    p.add_argument("raw")
+    p.add_argument("--method", choices=["wall", "motion", "auto"], default="auto")
+    p.set_defaults(handler=_not_available(7))
+
+    p = sub.add_parser("emulate", help="device emulators on pseudo-terminals")
+    p.add_argument("--lidar", action="store_true")
+    p.add_argument("--motor", action="store_true")
+    p.add_argument("--fc", action="store_true")
+    p.set_defaults(handler=_not_available(5))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        code = int(args.handler(args))
+    except NotAvailableYet as exc:
+        print(f"tam {args.command}: {exc}", file=sys.stderr)
+        return EXIT_NOT_AVAILABLE
+    except TamError as exc:
+        print(f"tam {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print(f"tam {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+def run() -> None:
+    """Console-script entry: exit with :func:`main`'s code."""
+    sys.exit(main())

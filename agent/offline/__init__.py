@@ -1,0 +1,1 @@
+"""Offline work over recorded raw logs: loading, `tam process`, `tam dump`."""

@@ -1,0 +1,117 @@
+"""``tam sim``: run a scenario and write its raw log (DESIGN §4) with ground truth."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from tqdm import tqdm
+
+from agent.rawlog import RawLogWriter
+from agent.sim.errors import SimError
+from agent.sim.samples import (
+    EncoderSample,
+    FcSample,
+    GroundTruthSample,
+    ImuSample,
+    ScanSample,
+    SimEvent,
+)
+from agent.sim.scenarios import SCENARIOS, Scenario
+from agent.sim.simulator import HangarSimulator
+from shared import conversions as conv
+from shared import msgs
+from shared.topics import (
+    TOPIC_FC_ODOMETRY,
+    TOPIC_GROUND_TRUTH,
+    TOPIC_IMU,
+    TOPIC_JOINT_STATES,
+    TOPIC_SCAN,
+    TOPIC_TF_STATIC,
+)
+
+logger = logging.getLogger(__name__)
+
+
+def scenario_by_name(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        known = ", ".join(sorted(SCENARIOS))
+        raise SimError(f"unknown scenario {name!r} (known: {known})") from None
+
+
+def event_message(event: SimEvent) -> tuple[str, msgs.Message]:
+    """The raw-log topic and ROS message of one simulator sample."""
+    if isinstance(event, ScanSample):
+        return TOPIC_SCAN, conv.laser_scan_msg(event.stamp_ns, event.ranges)
+    if isinstance(event, EncoderSample):
+        msg = conv.joint_state_msg(event.stamp_ns, event.position_rad, event.velocity_rad_s)
+        return TOPIC_JOINT_STATES, msg
+    if isinstance(event, FcSample):
+        msg = conv.odometry_msg(
+            event.stamp_ns,
+            event.T_odom_base_ro,
+            event.linear_velocity_base,
+            event.angular_velocity_base,
+        )
+        return TOPIC_FC_ODOMETRY, msg
+    if isinstance(event, GroundTruthSample):
+        return TOPIC_GROUND_TRUTH, conv.pose_stamped_msg(event.stamp_ns, event.T_odom_base_true)
+    if isinstance(event, ImuSample):
+        msg = conv.imu_msg(
+            event.stamp_ns,
+            event.R_odom_base,
+            event.angular_velocity_base,
+            event.linear_acceleration_base,
+        )
+        return TOPIC_IMU, msg
+    raise SimError(f"unknown simulator event {type(event).__name__}")
+
+
+def write_sim_log(
+    scenario_name: str, duration_s: float, seed: int, out: Path, *, progress: bool = True
+) -> dict[str, int]:
+    """Simulate ``duration_s`` of ``scenario_name`` into the raw log ``out``.
+
+    Returns the number of messages written per topic.
+    """
+    scenario = scenario_by_name(scenario_name)
+    if not duration_s > 0:
+        raise SimError(f"--duration must be positive, got {duration_s}")
+    sim = HangarSimulator(scenario, seed)
+    counts: dict[str, int] = {}
+    metadata = {
+        "simulation": {
+            "scenario": scenario.name,
+            "seed": str(seed),
+            "duration_s": repr(float(duration_s)),
+            "true_zero_angle_rad": repr(sim.true_zero_angle_rad),
+        }
+    }
+    with (
+        RawLogWriter(out, metadata=metadata) as writer,
+        tqdm(
+            total=round(duration_s, 1),
+            unit="sim s",
+            disable=not progress,
+            desc=f"simulating {scenario.name}",
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
+        ) as bar,
+    ):
+        writer.add_calibration(sim.true_zero_angle_rad, "simulator")
+        tf_static = conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount)
+        writer.write(TOPIC_TF_STATIC, tf_static, log_time_ns=sim.start_ns)
+        last_s = 0.0
+        for event in sim.events(duration_s):
+            topic, msg = event_message(event)
+            writer.write(topic, msg)
+            counts[topic] = counts.get(topic, 0) + 1
+            now_s = sim.to_s(event.stamp_ns)
+            if now_s - last_s >= 0.5:
+                bar.update(round(now_s - last_s, 1))
+                last_s = now_s
+        bar.update(max(0.0, round(duration_s - last_s, 1)))
+    counts[TOPIC_TF_STATIC] = 1
+    logger.info("wrote %s: %s", out, counts)
+    return counts

@@ -27,7 +27,7 @@ HOKUYO_RANGE_MIN_M = 0.1
 HOKUYO_RANGE_MAX_M = 30.0
 
 
-def pose_msg(T: FloatArray) -> msgs.Pose:
+def pose_msg(T: npt.ArrayLike) -> msgs.Pose:
     t, q = se3.to_translation_quaternion(T)
     return msgs.Pose(
         position=msgs.Point(x=float(t[0]), y=float(t[1]), z=float(t[2])),
@@ -82,7 +82,7 @@ def joint_state_msg(stamp_ns: int, position_rad: float, velocity_rad_s: float) -
 
 def odometry_msg(
     stamp_ns: int,
-    T_odom_base: FloatArray,
+    T_odom_base: npt.ArrayLike,
     linear_velocity_base: npt.ArrayLike = (0.0, 0.0, 0.0),
     angular_velocity_base: npt.ArrayLike = (0.0, 0.0, 0.0),
 ) -> msgs.Odometry:
@@ -99,13 +99,13 @@ def odometry_msg(
     )
 
 
-def pose_stamped_msg(stamp_ns: int, T_odom_base: FloatArray) -> msgs.PoseStamped:
+def pose_stamped_msg(stamp_ns: int, T_odom_base: npt.ArrayLike) -> msgs.PoseStamped:
     return msgs.PoseStamped(header=header(stamp_ns, FRAME_ODOM), pose=pose_msg(T_odom_base))
 
 
 def imu_msg(
     stamp_ns: int,
-    R_odom_base: FloatArray,
+    R_odom_base: npt.ArrayLike,
     angular_velocity_base: npt.ArrayLike,
     linear_acceleration_base: npt.ArrayLike,
 ) -> msgs.Imu:
@@ -120,7 +120,7 @@ def imu_msg(
     )
 
 
-def tf_static_msg(stamp_ns: int, T_base_mount: FloatArray) -> msgs.TFMessage:
+def tf_static_msg(stamp_ns: int, T_base_mount: npt.ArrayLike) -> msgs.TFMessage:
     t, q = se3.to_translation_quaternion(T_base_mount)
     return msgs.TFMessage(
         transforms=[

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,11 +87,6 @@ def load_poses(path: Path, topic: str) -> PoseSeries:
     return _series(stamps, poses)
 
 
-def _iter_messages(reader: RawLogReader, topics: list[str]) -> Iterator[tuple[str, object]]:
-    for topic, _, msg in reader.messages(topics):
-        yield topic, msg
-
-
 def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogData:
     """Read scans, encoder, RO, ground truth and the mount transform. Raises ``RawLogError``.
 
@@ -121,7 +115,7 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
     if TOPIC_GROUND_TRUTH in topics:
         wanted.append(TOPIC_GROUND_TRUTH)
     try:
-        for topic, msg in _iter_messages(reader, wanted):
+        for _topic, _log_ns, msg in reader.messages(wanted):
             if isinstance(msg, msgs.LaserScan):
                 period_ns = msg.time_increment * NS_PER_S if msg.time_increment > 0 else None
                 scan = Scan(msg.header.stamp.to_ns(), msg.ranges)

@@ -46,26 +46,26 @@ def event_message(event: SimEvent) -> tuple[str, msgs.Message]:
     if isinstance(event, ScanSample):
         return TOPIC_SCAN, conv.laser_scan_msg(event.stamp_ns, event.ranges)
     if isinstance(event, EncoderSample):
-        msg = conv.joint_state_msg(event.stamp_ns, event.position_rad, event.velocity_rad_s)
-        return TOPIC_JOINT_STATES, msg
+        joints = conv.joint_state_msg(event.stamp_ns, event.position_rad, event.velocity_rad_s)
+        return TOPIC_JOINT_STATES, joints
     if isinstance(event, FcSample):
-        msg = conv.odometry_msg(
+        odometry = conv.odometry_msg(
             event.stamp_ns,
             event.T_odom_base_ro,
             event.linear_velocity_base,
             event.angular_velocity_base,
         )
-        return TOPIC_FC_ODOMETRY, msg
+        return TOPIC_FC_ODOMETRY, odometry
     if isinstance(event, GroundTruthSample):
         return TOPIC_GROUND_TRUTH, conv.pose_stamped_msg(event.stamp_ns, event.T_odom_base_true)
     if isinstance(event, ImuSample):
-        msg = conv.imu_msg(
+        imu = conv.imu_msg(
             event.stamp_ns,
             event.R_odom_base,
             event.angular_velocity_base,
             event.linear_acceleration_base,
         )
-        return TOPIC_IMU, msg
+        return TOPIC_IMU, imu
     raise SimError(f"unknown simulator event {type(event).__name__}")
 
 

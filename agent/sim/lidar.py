@@ -14,6 +14,8 @@ from agent.sim.servo import ServoModel
 from agent.sim.trajectory import LoopTrajectory
 from agent.sim.world import MATERIAL_GLOSSY, MATERIAL_SELF, World
 
+POSE_KNOT_STRIDE = 64
+"""The trajectory is evaluated every 64 beams (1.1 ms) and interpolated per beam."""
 RANGE_QUANTUM_M = 0.001
 """The Hokuyo reports whole millimetres."""
 
@@ -92,10 +94,16 @@ class LidarModel:
     def beam_truth(self, scan_time_s: float) -> BeamTruth:
         """Per-beam truth for a scan whose beam 0 is at ``scan_time_s`` (s since start)."""
         times = scan_time_s + lg.BEAM_OFFSETS_S
-        position, R_odom_base = self._trajectory.poses(times)
+        # Exact poses at knots ~1 ms apart, linear in between (rotation error < 1e-6 rad).
+        knots = np.append(lg.BEAM_OFFSETS_S[::POSE_KNOT_STRIDE], lg.BEAM_OFFSETS_S[-1])
+        position, R_odom_base = self._trajectory.poses(scan_time_s + knots)
+        flat = np.concatenate([position, R_odom_base.reshape(-1, 9)], axis=1)  # (K, 12)
+        seg = np.minimum(np.arange(times.size) // POSE_KNOT_STRIDE, knots.size - 2)
+        frac = ((lg.BEAM_OFFSETS_S - knots[seg]) / (knots[seg + 1] - knots[seg]))[:, None]
+        beams = flat[seg] * (1.0 - frac) + flat[seg + 1] * frac
         T = np.broadcast_to(np.eye(4), (times.size, 4, 4)).copy()
-        T[:, :3, :3] = R_odom_base
-        T[:, :3, 3] = position
+        T[:, :3, :3] = beams[:, 3:].reshape(-1, 3, 3)
+        T[:, :3, 3] = beams[:, :3]
         return BeamTruth(times, T, self._servo.angle(times) + self._zero_angle_rad)
 
     def exact_ranges(self, truth: BeamTruth) -> tuple[FloatArray, npt.NDArray[np.int8]]:

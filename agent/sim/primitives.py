@@ -47,8 +47,11 @@ def slab(
     inverse = _safe_inverse(directions)
     t_a = (lows - origins) * inverse
     t_b = (highs - origins) * inverse
-    t_near = np.minimum(t_a, t_b).max(axis=-1)
-    t_far = np.maximum(t_a, t_b).min(axis=-1)
+    near = np.minimum(t_a, t_b)
+    far = np.maximum(t_a, t_b)
+    # Component-wise max/min: much faster than a reduction over a length-3 axis.
+    t_near = np.maximum(np.maximum(near[..., 0], near[..., 1]), near[..., 2])
+    t_far = np.minimum(np.minimum(far[..., 0], far[..., 1]), far[..., 2])
     if from_inside:
         return np.where((t_near <= t_far) & (t_far > 0.0), np.maximum(t_near, 0.0), np.inf)
     hit = (t_near <= t_far) & (t_near > MIN_HIT_DISTANCE_M)

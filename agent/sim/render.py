@@ -10,6 +10,8 @@ from PIL import Image
 
 from agent.sim.hangar import HANGAR_HALF_LENGTH_M, HANGAR_HALF_WIDTH_M
 from agent.sim.primitives import FloatArray
+from agent.sim.scenarios import SCENARIOS
+from agent.sim.simulator import HangarSimulator
 
 DEFAULT_PIXEL_M = 0.05
 MARGIN_M = 2.0
@@ -70,5 +72,15 @@ def render_top_view(
             inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
             image[r[inside], c[inside]] = colours[inside]
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(image, mode="RGB").save(path)
+    Image.fromarray(image).save(path, optimize=True)
     return image
+
+
+def render_orbit_overview(
+    path: Path | str, seed: int = 0, every_s: float = 3.0
+) -> npt.NDArray[np.uint8]:
+    """The README picture: one sweep every ``every_s`` over one orbit loop, from above."""
+    sim = HangarSimulator(SCENARIOS["orbit"], seed)
+    starts = np.arange(0.0, sim.trajectory.period_s, every_s)
+    points = np.concatenate([sim.sweep_points_odom(float(t)) for t in starts])
+    return render_top_view(points, path, dot_px=1)

@@ -10,7 +10,9 @@ from agent.sim.primitives import AxisBoxes, Boxes, Cylinders, Spheres
 from agent.sim.world import MATERIAL_GLOSSY, MATERIAL_MATTE, MATERIAL_NONE
 
 
-def _rays(origins: list[list[float]], directions: list[list[float]]) -> tuple[np.ndarray, ...]:
+def _rays(
+    origins: list[list[float]], directions: list[list[int]] | list[list[float]]
+) -> tuple[np.ndarray, ...]:
     d = np.array(directions, dtype=float)
     return np.array(origins, dtype=float), d / np.linalg.norm(d, axis=1, keepdims=True)
 
@@ -95,7 +97,7 @@ def test_world_culling_keeps_every_hit_of_a_dense_fan() -> None:
     dirs = np.stack([np.sin(angles), np.zeros_like(angles), np.cos(angles)], axis=1)
     origins = np.zeros_like(dirs)
     culled, _ = world.cast(origins, dirs, np.zeros(len(dirs)))
-    brute, _ = world.groups[0].primitives.cast(origins, dirs)  # type: ignore[attr-defined]
+    brute, _ = AxisBoxes(world.groups[0].lows, world.groups[0].highs).cast(origins, dirs)
     np.testing.assert_array_equal(culled, brute)
     assert np.isfinite(culled).sum() > 20
 

@@ -60,6 +60,10 @@ class Primitive(Protocol):
         """Entering range of ray p into primitive index[p] (P,)."""
         ...
 
+    def cast(self, origins: FloatArray, directions: FloatArray) -> tuple[FloatArray, IndexArray]:
+        """Nearest hit over all primitives, no culling: (range (N,), primitive index (N,))."""
+        ...
+
     def distance(self, points: FloatArray) -> FloatArray:
         """Distance to the nearest surface (N,)."""
         ...
@@ -109,8 +113,8 @@ class World:
         """Nearest hit per ray (unit directions, each ray at its own time (N,) s).
 
         Returns (range m (N,), inf for a miss; material id (N,), MATERIAL_NONE for a miss).
-        Rays should be ordered so that neighbours point in nearby directions (a scan's
-        beams are); culling samples every CULL_RAY_STRIDE-th ray.
+        Culling samples every CULL_RAY_STRIDE-th ray; it is exact for any ray order but
+        only effective when neighbouring rays point in nearby directions (a scan's beams do).
         """
         origins = np.asarray(origins, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
@@ -165,15 +169,15 @@ def _walker_cylinder(walker: Walker) -> Cylinders:
 
 
 CULL_RAY_STRIDE = 8
-"""Culling tests every 8th ray and widens each sphere by the angular gap between them."""
+"""Culling tests every 8th ray against bounds widened by the angular gap to the others."""
 
 
 class _Culler:
     """Finds the (ray, primitive) pairs worth testing, from a subsample of the rays.
 
-    Ray i lies between sampled rays i // stride and the next, so at distance t it is within
-    t·gap of the first: slab-testing the sampled rays against bounds inflated by
-    (t_max·gap + origin spread) never drops a real hit.
+    Ray i is within angle ``gap`` of sampled ray (i // stride)·stride, so its hit at range t is
+    within t·sin(gap) of that sampled ray's line: slab-testing the sampled rays against bounds
+    inflated by (t_max·sin(gap) + origin spread) never drops a real hit.
     """
 
     def __init__(self, origins: FloatArray, directions: FloatArray) -> None:
@@ -181,9 +185,9 @@ class _Culler:
         self._n = n
         self._origins = origins[::CULL_RAY_STRIDE]
         self._directions = directions[::CULL_RAY_STRIDE]
-        next_index = np.minimum(np.arange(0, n, CULL_RAY_STRIDE) + CULL_RAY_STRIDE, n - 1)
-        following = directions[next_index]
-        cos_gap = float(np.einsum("nk,nk->n", self._directions, following).min()) if n else 1.0
+        # Largest angle between any ray and the sampled ray of its group: exact for any order.
+        own_sample = directions[(np.arange(n) // CULL_RAY_STRIDE) * CULL_RAY_STRIDE]
+        cos_gap = float(np.einsum("nk,nk->n", directions, own_sample).min()) if n else 1.0
         self._gap_rad = min(float(np.arccos(np.clip(cos_gap, -1.0, 1.0))), np.pi)
         centre = origins.mean(axis=0) if n else np.zeros(3)
         self._centre = centre

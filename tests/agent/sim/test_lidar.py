@@ -10,6 +10,7 @@ from agent.sim.samples import ScanSample
 from agent.sim.scenarios import STATIC_POSITION_M
 from agent.sim.servo import NOMINAL_SPEED_RAD_S
 from agent.sim.simulator import HangarSimulator
+from agent.sim.world import World
 
 WALL_Y_M = -25.0
 
@@ -91,3 +92,18 @@ def test_own_legs_occlude_some_beams_at_short_range(orbit_sim: HangarSimulator) 
     short = ranges[(ranges > 0) & (ranges < 0.5)]
     assert short.size > 10
     assert np.all(short < 0.4)
+
+
+def test_culled_hangar_cast_equals_brute_force(orbit_sim: HangarSimulator) -> None:
+    static_world = World(groups=orbit_sim.world.groups)  # without the walker
+    for t in np.linspace(0.0, 80.0, 17):
+        truth = orbit_sim.lidar.beam_truth(float(t))
+        R = truth.T_odom_base[:, :3, :3]
+        origins = truth.T_odom_base[:, :3, 3] + R @ lg.laser_origin_base()
+        dirs = np.einsum("nij,nj->ni", R, lg.beam_directions_base(truth.theta_rad))
+        culled, _ = static_world.cast(origins, dirs, truth.times_s)
+        brute = np.full(len(dirs), np.inf)
+        for group in static_world.groups:
+            ranges, _ = group.primitives.cast(origins, dirs)
+            brute = np.minimum(brute, ranges)
+        np.testing.assert_array_equal(culled, brute)

@@ -1,6 +1,6 @@
 """Flight controller: dead-reckoned pose (RO) that drifts like a real one, and IMU readings.
 
-RO integrates the body-frame velocity (truth + white noise + random-walk bias) through its own
+RO integrates the body-frame velocity (truth + white noise + slowly wandering bias) through its own
 attitude estimate: yaw drifts (bias + random walk), roll/pitch carry a small bounded error.
 Height comes from a barometer with a slow random-walk bias. Tuned so a 180 s orbit drifts
 ≈ 1–2 m APE RMSE (thesis Table 11-1: 1.6 m). Processed in chunks; state carries over.
@@ -25,8 +25,10 @@ class FcNoise:
     """Drift and noise magnitudes of the flight controller's estimates."""
 
     velocity_white_m_s: float = 0.03
-    velocity_bias_walk_m_s_per_sqrt_s: float = 0.0045
-    yaw_bias_rad_s: float = float(np.deg2rad(1.5) / 60.0)
+    velocity_bias_m_s: float = 0.015
+    """Stationary σ of the body-velocity bias (Ornstein–Uhlenbeck, so a hover drifts boundedly)."""
+    velocity_bias_time_constant_s: float = 30.0
+    yaw_bias_rad_s: float = float(np.deg2rad(2.5) / 60.0)
     yaw_walk_rad_per_sqrt_s: float = float(np.deg2rad(0.05))
     tilt_error_rad: float = float(np.deg2rad(0.2))
     tilt_error_time_constant_s: float = 5.0
@@ -59,11 +61,11 @@ class FlightControllerModel:
         self._noise = noise or FcNoise()
         self._next_index = 0
         self._position_xy = trajectory.poses(np.zeros(1))[0][0, :2].copy()
-        self._velocity_bias = np.zeros(3)
         yaw_sign = rng.choice([-1.0, 1.0])
         self._yaw_bias = yaw_sign * self._noise.yaw_bias_rad_s * rng.uniform(0.5, 1.5)
         self._yaw_error = 0.0
-        self._tilt_error = np.zeros(2)
+        self._tilt_error = rng.normal(0.0, self._noise.tilt_error_rad, 2)
+        self._velocity_bias = rng.normal(0.0, self._noise.velocity_bias_m_s, 3)
         self._height_bias = 0.0
         self._gyro_bias = rng.normal(0.0, self._noise.gyro_bias_rad_s, 3)
 
@@ -79,11 +81,14 @@ class FlightControllerModel:
 
         yaw_steps = self._yaw_bias * dt + nz.yaw_walk_rad_per_sqrt_s * sqrt_dt * rng.normal(size=n)
         yaw_error = self._yaw_error + np.cumsum(yaw_steps)
-        bias_steps = nz.velocity_bias_walk_m_s_per_sqrt_s * sqrt_dt * rng.normal(size=(n, 3))
-        velocity_bias = self._velocity_bias + np.cumsum(bias_steps, axis=0)
+        velocity_bias = _ou_series(
+            self._velocity_bias, n, nz.velocity_bias_m_s, nz.velocity_bias_time_constant_s, rng
+        )
         height_steps = nz.height_bias_walk_m_per_sqrt_s * sqrt_dt * rng.normal(size=n)
         height_bias = self._height_bias + np.cumsum(height_steps)
-        tilt = self._tilt_series(n)
+        tilt = _ou_series(
+            self._tilt_error, n, nz.tilt_error_rad, nz.tilt_error_time_constant_s, rng
+        )
 
         R_yaw = Rotation.from_euler("z", yaw_error[:, None]).as_matrix()
         R_tilt = Rotation.from_euler("xy", tilt).as_matrix()
@@ -95,7 +100,7 @@ class FlightControllerModel:
         if n:
             self._position_xy = xy[-1] + v_odom_ro[-1, :2] * dt
             self._yaw_error, self._height_bias = float(yaw_error[-1]), float(height_bias[-1])
-            self._velocity_bias = velocity_bias[-1]
+            self._velocity_bias, self._tilt_error = velocity_bias[-1], tilt[-1]
 
         T_ro = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
         T_ro[:, :3, :3] = R_ro
@@ -111,17 +116,13 @@ class FlightControllerModel:
         accel += nz.accel_white_m_s2 * rng.normal(size=(n, 3))
         return FcChunk(times, truth.T_odom_base, T_ro, v_base_ro, gyro, accel)
 
-    def _tilt_series(self, n: int) -> FloatArray:
-        """Roll/pitch estimate error: an Ornstein–Uhlenbeck process per axis (n, 2) rad."""
-        nz, dt = self._noise, FC_PERIOD_S
-        decay = np.exp(-dt / nz.tilt_error_time_constant_s)
-        kick = nz.tilt_error_rad * np.sqrt(1.0 - decay**2)
-        out = np.empty((n, 2))
-        state = self._tilt_error
-        shocks = kick * self._rng.normal(size=(n, 2))
-        powers = decay ** np.arange(1, n + 1)
-        # x_k = decay^k x_0 + Σ_j decay^(k-j) e_j, evaluated as a scaled cumulative sum.
-        out[:] = powers[:, None] * (state + np.cumsum(shocks / powers[:, None], axis=0))
-        if n:
-            self._tilt_error = out[-1]
-        return out
+
+def _ou_series(
+    state: FloatArray, n: int, sigma: float, time_constant_s: float, rng: np.random.Generator
+) -> FloatArray:
+    """n steps of an Ornstein–Uhlenbeck process per component of ``state`` (stationary σ)."""
+    decay = np.exp(-FC_PERIOD_S / time_constant_s)
+    shocks = sigma * np.sqrt(1.0 - decay**2) * rng.normal(size=(n, state.size))
+    powers = decay ** np.arange(1, n + 1)
+    # x_k = decay^k x_0 + Σ_j decay^(k-j) e_j, as a scaled cumulative sum (n·dt ≪ 700·τ).
+    return np.asarray(powers[:, None] * (state + np.cumsum(shocks / powers[:, None], axis=0)))

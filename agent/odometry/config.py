@@ -46,17 +46,20 @@ class RegistrationConfig(_Section):
 
 
 class MatchingConfig(_Section):
-    """Correspondence search and the robust least-squares solve (thesis §8-2, §8-3)."""
+    """Correspondence search and the robust (Cauchy) least-squares solve (thesis §8-2, §8-3)."""
 
     extreme_only: bool = Field(
         False,
         description="sweep-to-sweep matching with extreme features only (the thesis); all "
         "corners and downsampled surfaces are ~3x more accurate on the simulator",
     )
+    source_surface_voxel_m: float = Field(0.6, description="downsampling of sweep surfaces")
     neighbours: int = Field(5, description="target points per line/plane fit")
     max_neighbour_distance_m: float = Field(1.0, description="farthest target point used in a fit")
     max_residual_m: float = Field(0.2, description="correspondences farther are dropped")
-    huber_m: float = Field(0.02, description="Huber loss threshold")
+    robust_scale_m: float = Field(
+        0.02, description="Cauchy loss scale: residuals beyond count less"
+    )
     correspondence_rounds: int = Field(4, description="correspondence searches per sweep")
     solver_iterations: int = Field(2, description="Gauss-Newton steps per correspondence round")
     point_sigma_m: float = Field(0.02, description="σ of a point-to-line/plane residual")
@@ -69,14 +72,14 @@ class MatchingConfig(_Section):
 
 
 class MappingConfig(_Section):
-    """Local map of earlier corrected sweeps (beyond the thesis, ch. 12)."""
+    """Keyframe local map (beyond the thesis, ch. 12)."""
 
     enabled: bool = True
-    voxel_corner_m: float = Field(0.2, description="voxel size of the corner map")
-    voxel_surface_m: float = Field(0.4, description="voxel size of the surface map")
-    radius_m: float = Field(40.0, description="half side of the map cube around the drone")
-    max_points: int = Field(200_000, description="bound on map size")
-    source_surface_voxel_m: float = Field(0.4, description="downsampling of sweep surfaces")
+    keyframe_spacing_m: float = Field(1.0, description="new keyframe after moving this far")
+    keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
+    match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
+    max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")
+    correspondence_rounds: int = Field(2, description="correspondence searches in refinement")
 
 
 class MotionConfig(_Section):

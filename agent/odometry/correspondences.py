@@ -20,7 +20,7 @@ LINE_EIGEN_RATIO = 3.0
 """A neighbourhood is a line when its largest scatter eigenvalue is this many times the next."""
 PLANE_EIGEN_RATIO = 0.1
 """A neighbourhood is a plane when its smallest eigenvalue is below this fraction of the middle."""
-MAX_PLANE_THICKNESS_M = 0.04
+MAX_PLANE_THICKNESS_M = 0.02
 """...and its scatter along the normal is below this (not an edge or a strongly curved patch)."""
 PLANE_SPREAD_RATIO = 0.05
 """...and its middle eigenvalue at least this fraction of the largest: the points span two

@@ -1,65 +1,88 @@
-"""A bounded local map of earlier corrected sweeps: voxel-downsampled corner and surface clouds in
-``odom``, cropped to a cube around the drone, for sweep-to-map refinement."""
+"""The local map: keyframe sweeps, each kept organized, near the drone (beyond the thesis, ch. 12).
+
+A corrected sweep becomes a keyframe when the drone has moved ``keyframe_spacing_m`` or turned
+``keyframe_angle_deg`` from every keyframe. A new sweep is refined against the
+``match_keyframes`` nearest keyframes, so when an inspection flight circles back to a place it
+snaps to what it saw there before and drift stays bounded. Memory is bounded by
+``max_keyframes``: the keyframe farthest from the drone is dropped first.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial.transform import Rotation
 
 from agent.odometry.config import MappingConfig
-from agent.odometry.correspondences import TargetCloud
-from agent.odometry.voxel import voxel_downsample, voxel_keys
+from agent.odometry.correspondences import Geometry, TargetCloud
+from agent.odometry.organized import OrganizedCloud
 
 FloatArray = npt.NDArray[np.float64]
 
 
-class _VoxelCloud:
-    """Points with at most one per voxel; newer points do not displace older ones (the map is
-    anchored by what was seen first, so revisits snap to it)."""
-
-    def __init__(self, voxel_m: float) -> None:
-        self.voxel_m = voxel_m
-        self.points: FloatArray = np.empty((0, 3))
-        self._keys = np.empty(0, dtype=np.int64)
-
-    def insert(self, points: FloatArray) -> None:
-        pts = voxel_downsample(points, self.voxel_m)
-        keys = voxel_keys(pts, self.voxel_m)
-        new = ~np.isin(keys, self._keys)
-        self.points = np.concatenate([self.points, pts[new]])
-        self._keys = np.concatenate([self._keys, keys[new]])
-
-    def crop(self, centre: FloatArray, half_side_m: float, max_points: int) -> None:
-        inside = np.all(np.abs(self.points - centre) <= half_side_m, axis=1)
-        if max_points and np.count_nonzero(inside) > max_points:
-            dist = np.max(np.abs(self.points - centre), axis=1)
-            inside &= dist <= np.partition(dist[inside], max_points - 1)[max_points - 1]
-        self.points, self._keys = self.points[inside], self._keys[inside]
+@dataclass(frozen=True, slots=True)
+class Keyframe:
+    T_odom_base: FloatArray
+    corners: FloatArray
+    surfaces: OrganizedCloud
 
 
-class LocalMap:
-    """Corner and surface maps; :meth:`targets` gives KD-tree clouds for matching."""
+class MultiPlaneTarget:
+    """Plane correspondences from several organized clouds at once (one row per cloud match)."""
 
+    def __init__(self, clouds: list[OrganizedCloud]) -> None:
+        self.clouds = clouds
+
+    def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
+        fits = [c.fit_planes(query, k, max_distance_m) for c in self.clouds]
+        return Geometry(
+            np.concatenate([f.index for f in fits]),
+            np.concatenate([f.centre for f in fits]),
+            np.concatenate([f.direction for f in fits]),
+        )
+
+
+class KeyframeMap:
     def __init__(self, config: MappingConfig) -> None:
         self.config = config
-        self.corners = _VoxelCloud(config.voxel_corner_m)
-        self.surfaces = _VoxelCloud(config.voxel_surface_m)
-        self._targets: tuple[TargetCloud, TargetCloud] | None = None
+        self.keyframes: list[Keyframe] = []
 
     def __len__(self) -> int:
-        return len(self.corners.points) + len(self.surfaces.points)
+        return len(self.keyframes)
+
+    def _distances(self, position: FloatArray) -> FloatArray:
+        return np.array([np.linalg.norm(k.T_odom_base[:3, 3] - position) for k in self.keyframes])
+
+    def needs_keyframe(self, T_odom_base: FloatArray) -> bool:
+        if not self.keyframes:
+            return True
+        d = self._distances(T_odom_base[:3, 3])
+        near = np.flatnonzero(d < self.config.keyframe_spacing_m)
+        for i in near:
+            R_rel = self.keyframes[i].T_odom_base[:3, :3].T @ T_odom_base[:3, :3]
+            angle = np.rad2deg(np.linalg.norm(Rotation.from_matrix(R_rel).as_rotvec()))
+            if angle < self.config.keyframe_angle_deg:
+                return False
+        return True
 
     def insert(
-        self, corners_odom: FloatArray, surfaces_odom: FloatArray, centre: FloatArray
+        self, T_odom_base: FloatArray, corners: FloatArray, surfaces: OrganizedCloud
     ) -> None:
-        self.corners.insert(corners_odom)
-        self.surfaces.insert(surfaces_odom)
-        half = self.config.radius_m
-        self.corners.crop(centre, half, self.config.max_points // 2)
-        self.surfaces.crop(centre, half, self.config.max_points // 2)
-        self._targets = None
+        self.keyframes.append(Keyframe(T_odom_base, corners, surfaces))
+        if len(self.keyframes) > self.config.max_keyframes:
+            d = self._distances(T_odom_base[:3, 3])
+            del self.keyframes[int(np.argmax(d))]
 
-    def targets(self) -> tuple[TargetCloud, TargetCloud]:
-        if self._targets is None:
-            self._targets = (TargetCloud(self.corners.points), TargetCloud(self.surfaces.points))
-        return self._targets
+    def targets(
+        self, position: FloatArray, exclude: Keyframe | None = None
+    ) -> tuple[TargetCloud, MultiPlaneTarget] | None:
+        """Corner and plane targets of the nearest keyframes (``exclude`` left out)."""
+        candidates = [k for k in self.keyframes if k is not exclude]
+        if not candidates:
+            return None
+        d = np.array([np.linalg.norm(k.T_odom_base[:3, 3] - position) for k in candidates])
+        chosen = [candidates[i] for i in np.argsort(d)[: self.config.match_keyframes]]
+        corners = TargetCloud(np.concatenate([k.corners for k in chosen]))
+        return corners, MultiPlaneTarget([k.surfaces for k in chosen])

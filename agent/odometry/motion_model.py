@@ -1,6 +1,8 @@
 """The per-sweep correction model: a constant-velocity correction of RO over the sweep.
 
-Within a sweep, ``T_odom_base(t) = D(s)·C_start·T_ro(t)`` where ``s = (t − t0)/(t1 − t0)`` and
+Between two knots ``t0`` and ``t1`` (the middles of consecutive sweeps),
+``T_odom_base(t) = D(s)·C_start·T_ro(t)`` where ``s = (t − t0)/(t1 − t0)`` (extrapolated past ``t1``
+until the next knot exists) and
 ``D(s)`` rotates by ``s·ω`` about the predicted drone position ``c0`` at the sweep's end and
 translates by ``s·v`` (thesis eq. 8-5/8-6: the correction grows linearly over the sweep, while
 RO itself carries the fast motion). ``ξ = (ω, v)`` (rad, m) is what odometry estimates; at the end
@@ -16,6 +18,9 @@ import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 FloatArray = npt.NDArray[np.float64]
+
+MAX_EXTRAPOLATION = 3.0
+"""Past its knot a correction is extrapolated at most this many knot intervals."""
 
 
 def correction_matrix(xi: FloatArray, pivot: FloatArray, s: float = 1.0) -> FloatArray:
@@ -52,7 +57,9 @@ class SweepCorrection:
 
     def fraction(self, t_ns: npt.ArrayLike) -> FloatArray:
         span = max(self.t1_ns - self.t0_ns, 1)
-        return np.clip((np.asarray(t_ns, dtype=np.float64) - self.t0_ns) / span, 0.0, 1.0)
+        return np.clip(
+            (np.asarray(t_ns, dtype=np.float64) - self.t0_ns) / span, 0.0, MAX_EXTRAPOLATION
+        )
 
     def corrections_at(self, t_ns: npt.ArrayLike) -> FloatArray:
         """``D(s(t))·C_start`` at the given times, ``(M, 4, 4)``."""

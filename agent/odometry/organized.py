@@ -80,4 +80,6 @@ class OrganizedCloud:
         ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
         ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
         ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
-        return Geometry(found[ok], centre[ok], eigvec[ok, :, 0])
+        # Anchor the plane at the nearest point, not the centroid: on a curved surface (the
+        # fuselage) the centroid sits inside by a third of the sagitta and would bias residuals.
+        return Geometry(found[ok], anchor[ok], eigvec[ok, :, 0])

@@ -77,6 +77,7 @@ def solve_correction(
     pivot: FloatArray,
     config: MatchingConfig,
     xi_init: FloatArray | None = None,
+    rounds: int | None = None,
 ) -> SolveResult:
     """Estimate ξ by iterating correspondence search and robust Gauss-Newton steps."""
     xi = np.zeros(6) if xi_init is None else xi_init.astype(np.float64).copy()
@@ -86,7 +87,7 @@ def solve_correction(
     count = 0
     rms = float("nan")
     min_eig = float("nan")
-    for _ in range(config.correspondence_rounds):
+    for _ in range(config.correspondence_rounds if rounds is None else rounds):
         p_c, _ = _moved(corners, xi, pivot)
         p_s, _ = _moved(surfaces, xi, pivot)
         k, dmax = config.neighbours, config.max_neighbour_distance_m
@@ -104,7 +105,7 @@ def solve_correction(
             count = int(r.size)
             if count < 6:
                 break
-            w = np.minimum(1.0, config.huber_m / np.maximum(np.abs(r), 1e-12))
+            w = 1.0 / (1.0 + (r / config.robust_scale_m) ** 2)  # Cauchy: outliers fade out
             info = w / config.point_sigma_m**2
             H_data = (J * info[:, None]).T @ J
             g = (J * info[:, None]).T @ r + prior @ xi

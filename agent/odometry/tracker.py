@@ -2,9 +2,9 @@
 the live agent (one implementation).
 
 Per sweep (thesis ch. 8, plus mapping): predict every feature point's pose from RO and the last
-correction; match extreme features against the previous corrected sweep (odometry); refine all
-features against the local map (mapping); detect standing still; re-transform the sweep
-(§8-3-5) and keep it as the next target and in the map.
+correction; match the features against the previous corrected sweep (odometry); refine against
+the nearest keyframes of the local map (mapping); detect standing still; re-transform the sweep
+(§8-3-5) and keep it as the next target and, now and then, as a keyframe.
 """
 
 from __future__ import annotations
@@ -21,20 +21,20 @@ from scipy.spatial.transform import Rotation
 from agent.lidar.sweeps import Sweep
 from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
-from agent.odometry.local_map import LocalMap
-from agent.odometry.motion_model import SweepCorrection, correction_matrices, correction_matrix
+from agent.odometry.local_map import Keyframe, KeyframeMap
+from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
 from agent.odometry.organized import OrganizedCloud
 from agent.odometry.pose_track import PoseTrack
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
+from agent.odometry.sweep_poses import SweepPoses
 from agent.odometry.voxel import voxel_first_indices
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
 CLOUD_VOXEL_M = 0.1
 """Downsampling of the corrected sweep cloud kept for display and export."""
-HISTORY_SWEEPS = 4
-"""Ring of recent corrected sweeps kept (thesis §6-2)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,47 +57,34 @@ class SweepResult:
     health: SweepHealth
 
 
-@dataclass(slots=True)
+@dataclass(frozen=True, slots=True)
 class _Features:
-    """Feature points of a sweep: base-frame positions and beam times (epoch ns, float)."""
+    """Feature cells of a sweep as flat indices into its ``(scans, beams)`` grid."""
 
-    corner_base: FloatArray
-    corner_t: FloatArray
+    corner: IntArray
     extreme_corner: npt.NDArray[np.bool_]
-    surface_base: FloatArray
-    surface_t: FloatArray
+    surface: IntArray
     extreme_surface: npt.NDArray[np.bool_]
-    cloud_base: FloatArray
-    cloud_t: FloatArray
+    cloud: IntArray
 
 
 def _features(sweep: Sweep, config: TamConfig) -> _Features:
     f = sweep.features
-    t = sweep.beam_dt_ns + sweep.t0_ns
-    corner = f.corner
-    surf = f.surface | f.extreme_surface
-    s_pts, s_t = sweep.points_base[surf], t[surf]
-    keep = voxel_first_indices(s_pts, config.mapping.source_surface_voxel_m)
-    extreme_s = f.extreme_surface[surf]
-    keep = np.union1d(keep, np.flatnonzero(extreme_s))
-    valid = np.isfinite(sweep.ranges_m)
-    c_pts, c_t = sweep.points_base[valid], t[valid]
-    cloud_keep = voxel_first_indices(c_pts, CLOUD_VOXEL_M)
+    pts = sweep.points_base.reshape(-1, 3)
+    corner = np.flatnonzero(f.corner)
+    surf = np.flatnonzero(f.surface | f.extreme_surface)
+    keep = voxel_first_indices(pts[surf], config.matching.source_surface_voxel_m)
+    extreme = f.extreme_surface.reshape(-1)[surf]
+    keep = np.union1d(keep, np.flatnonzero(extreme))
+    valid = np.flatnonzero(np.isfinite(sweep.ranges_m))
+    cloud = valid[voxel_first_indices(pts[valid], CLOUD_VOXEL_M)]
     return _Features(
-        corner_base=sweep.points_base[corner],
-        corner_t=t[corner],
-        extreme_corner=f.extreme_corner[corner],
-        surface_base=s_pts[keep],
-        surface_t=s_t[keep],
-        extreme_surface=extreme_s[keep],
-        cloud_base=c_pts[cloud_keep],
-        cloud_t=c_t[cloud_keep],
+        corner=corner,
+        extreme_corner=f.extreme_corner.reshape(-1)[corner],
+        surface=surf[keep],
+        extreme_surface=extreme[keep],
+        cloud=cloud,
     )
-
-
-def _transform(T: FloatArray, p: FloatArray) -> FloatArray:
-    """Per-point transforms ``(M, 4, 4)`` applied to ``(M, 3)``."""
-    return np.einsum("mij,mj->mi", T[:, :3, :3], p) + T[:, :3, 3]
 
 
 def _xi_from_matrix(D: FloatArray, pivot: FloatArray) -> FloatArray:
@@ -113,12 +100,11 @@ class LidarOdometry:
     ro: PoseTrack = field(default_factory=PoseTrack)
     corrections: deque[SweepCorrection] = field(default_factory=deque)
     keep_all_corrections: bool = True
-    _previous: tuple[TargetCloud, OrganizedCloud] | None = None
-    _map: LocalMap | None = None
-    _recent_clouds: deque[FloatArray] = field(default_factory=lambda: deque(maxlen=HISTORY_SWEEPS))
+    _previous: Keyframe | None = None
+    _map: KeyframeMap | None = None
 
     def __post_init__(self) -> None:
-        self._map = LocalMap(self.config.mapping) if self.config.mapping.enabled else None
+        self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
 
     @property
     def C_latest(self) -> FloatArray:
@@ -133,74 +119,79 @@ class LidarOdometry:
         cfg = self.config
         feats = _features(sweep, cfg)
         C_start = self.C_latest
-        t0, t1 = sweep.t0_ns, sweep.t1_ns
-        span = max(t1 - t0, 1)
-        T_pred_end = C_start @ self.ro.at(t1)[0]
-        pivot = T_pred_end[:3, 3].copy()
+        # The correction is estimated at a knot in the middle of the sweep, where every direction
+        # is seen by some scan plane, and is linear between knots (extrapolated past the last).
+        t_knot = (sweep.t0_ns + sweep.t1_ns) // 2
+        t_prev = self.corrections[-1].t1_ns if self.corrections else sweep.t0_ns
+        span = max(t_knot - t_prev, 1)
+        T_pred_knot = C_start @ self.ro.at(t_knot)[0]
+        pivot = T_pred_knot[:3, 3].copy()
+        pts = sweep.points_base.reshape(-1, 3)
+        times = (sweep.beam_dt_ns + sweep.t0_ns).reshape(-1)
+        predicted = SweepPoses(sweep, lambda t: C_start @ self.ro.at(t))
 
-        def predicted(p_base: FloatArray, t: FloatArray) -> SourcePoints:
-            T = C_start @ self.ro.at(t)
-            return SourcePoints(_transform(T, p_base) - pivot, np.clip((t - t0) / span, 0, 1))
+        def sources(index: IntArray) -> SourcePoints:
+            q = predicted.transform(index, pts[index]) - pivot
+            s = np.clip((times[index] - t_prev) / span, 0.0, MAX_EXTRAPOLATION)
+            return SourcePoints(q, s)
 
-        corners = predicted(feats.corner_base, feats.corner_t)
-        surfaces = predicted(feats.surface_base, feats.surface_t)
+        corners, surfaces = sources(feats.corner), sources(feats.surface)
         xi = np.zeros(6)
         result: SolveResult | None = None
         if self._previous is not None:
-            ec, es = feats.extreme_corner, feats.extreme_surface
-            if not cfg.matching.extreme_only:
-                ec, es = np.ones_like(ec), np.ones_like(es)
+            c_src, s_src = corners, surfaces
+            if cfg.matching.extreme_only:
+                ec, es = feats.extreme_corner, feats.extreme_surface
+                c_src = SourcePoints(corners.q[ec], corners.s[ec])
+                s_src = SourcePoints(surfaces.q[es], surfaces.s[es])
             result = solve_correction(
-                SourcePoints(corners.q[ec], corners.s[ec]),
-                SourcePoints(surfaces.q[es], surfaces.s[es]),
-                *self._previous,
+                c_src,
+                s_src,
+                TargetCloud(self._previous.corners),
+                self._previous.surfaces,
                 pivot,
                 cfg.matching,
             )
             xi = result.xi
-        if self._map is not None and len(self._map) > 0:
-            result = solve_correction(
-                corners, surfaces, *self._map.targets(), pivot, cfg.matching, xi_init=xi
-            )
-            xi = result.xi
+        if self._map is not None:
+            targets = self._map.targets(pivot, exclude=self._previous)
+            if targets is not None:
+                result = solve_correction(
+                    corners,
+                    surfaces,
+                    *targets,
+                    pivot,
+                    cfg.matching,
+                    xi_init=xi,
+                    rounds=cfg.mapping.correspondence_rounds,
+                )
+                xi = result.xi
 
         still = False
         if self.corrections:
-            T_start = C_start @ self.ro.at(t0)[0]
-            T_end = correction_matrix(xi, pivot) @ T_pred_end
-            delta = np.linalg.inv(T_start) @ T_end
+            T_start = C_start @ self.ro.at(t_prev)[0]
+            delta = np.linalg.inv(T_start) @ correction_matrix(xi, pivot) @ T_pred_knot
             moved_m = float(np.linalg.norm(delta[:3, 3]))
             turned = float(np.linalg.norm(Rotation.from_matrix(delta[:3, :3]).as_rotvec()))
             still = moved_m < cfg.motion.still_translation_m and (
                 turned < cfg.motion.still_rotation_rad
             )
             if still:  # hold the pose: RO's drift while standing still is not motion
-                xi = _xi_from_matrix(T_start @ np.linalg.inv(T_pred_end), pivot)
+                xi = _xi_from_matrix(T_start @ np.linalg.inv(T_pred_knot), pivot)
 
-        correction = SweepCorrection(t0, t1, C_start, xi, pivot)
+        correction = SweepCorrection(t_prev, t_knot, C_start, xi, pivot)
         if self.corrections and not self.keep_all_corrections:
             self.corrections.popleft()
         self.corrections.append(correction)
 
-        def corrected(p_base: FloatArray, t: FloatArray) -> FloatArray:
-            s = np.clip((t - t0) / span, 0, 1)
-            T = correction_matrices(xi, pivot, s) @ C_start @ self.ro.at(t)
-            return _transform(T, p_base)
-
-        def corrected_grid(sweep: Sweep) -> FloatArray:
-            valid = np.isfinite(sweep.ranges_m)
-            grid = np.full(sweep.points_base.shape, np.nan)
-            grid[valid] = corrected(sweep.points_base[valid], sweep.beam_dt_ns[valid] + t0)
-            return grid
-
-        corners_odom = corrected(feats.corner_base, feats.corner_t)
-        surfaces_odom = corrected(feats.surface_base, feats.surface_t)
-        cloud_odom = corrected(feats.cloud_base, feats.cloud_t)
-        self._previous = (TargetCloud(corners_odom), OrganizedCloud(corrected_grid(sweep)))
-        T_end_final = correction.C_end @ self.ro.at(t1)[0]
-        if self._map is not None and not still:
-            self._map.insert(corners_odom, surfaces_odom, T_end_final[:3, 3])
-        self._recent_clouds.append(cloud_odom)
+        corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self.ro.at(t))
+        corners_odom = corrected.transform(feats.corner, pts[feats.corner])
+        grid_odom = corrected.transform_grid(sweep.points_base, np.isfinite(sweep.ranges_m))
+        cloud_odom = grid_odom.reshape(-1, 3)[feats.cloud]
+        T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
+        self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
+        if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
+            self._map.insert(self._previous.T_odom_base, corners_odom, self._previous.surfaces)
         elapsed_ms = (time.perf_counter() - started) * 1e3
         health = SweepHealth(
             correspondences=result.correspondences if result else 0,

@@ -35,28 +35,31 @@ def ro(t_ns: np.ndarray, drift_from_ns: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("mapping", [False, True])
-def test_known_motion_between_two_sweeps_is_recovered(mapping: bool) -> None:
-    scans, enc_t, enc_raw = simulate_scans(truth, 90, noise_m=0.005, seed=3)
+def test_known_motion_between_sweeps_is_recovered(mapping: bool) -> None:
+    """RO drifts 5 cm/s and 1°/s; TAM's motion between two sweeps is right to < 1 cm / 0.1°."""
+    scans, enc_t, enc_raw = simulate_scans(truth, 130, noise_m=0.005, seed=3)
     encoder = EncoderTrack()
     encoder.append(enc_t, enc_raw)
     config = TamConfig(mapping=MappingConfig(enabled=mapping))
     assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
     sweeps = [s for scan in scans for s in assembler.add_scan(scan)]
-    assert len(sweeps) == 2
+    assert len(sweeps) == 3
     odom = LidarOdometry(config)
-    ro_t = START_NS + np.arange(0, 2_500_000_000, 10_000_000)
-    odom.ro.append(ro_t, ro(ro_t, drift_from_ns=sweeps[0].t1_ns))
+    ro_t = START_NS + np.arange(0, 3_500_000_000, 10_000_000)
+    odom.ro.append(ro_t, ro(ro_t, drift_from_ns=START_NS))
     for sweep in sweeps:
-        result = odom.process(sweep)
-    t_end = sweeps[1].t1_ns
-    T_true = truth(np.array([t_end]))[0]
-    T_ro = ro(np.array([t_end]), sweeps[0].t1_ns)[0]
-    err = se3.relative(T_true, result.T_odom_base_end)
-    err_ro = se3.relative(T_true, T_ro)
+        odom.process(sweep)
+    k1, k2 = odom.corrections[1].t1_ns, odom.corrections[2].t1_ns
+    knots = np.array([k1, k2])
+    motion_true = se3.relative(*truth(knots))
+    motion_tam = se3.relative(*odom.corrected_poses(knots))
+    motion_ro = se3.relative(*ro(knots, START_NS))
+    err = se3.relative(motion_true, motion_tam)
+    err_ro = se3.relative(motion_true, motion_ro)
     assert np.linalg.norm(err_ro[:3, 3]) > 0.04  # RO really is off: the test can fail
     assert np.linalg.norm(err[:3, 3]) < 0.01
     assert np.rad2deg(se3.rotation_angle_rad(err)) < 0.1
-    # 100 Hz output: poses in the middle of the sweep follow the truth too
-    mid = np.array([(sweeps[1].t0_ns + t_end) // 2])
-    err_mid = se3.relative(truth(mid)[0], odom.corrected_poses(mid)[0])
+    # 100 Hz output: a pose between the knots moves with the truth too
+    mid = np.array([k1, (k1 + k2) // 2])
+    err_mid = se3.relative(se3.relative(*truth(mid)), se3.relative(*odom.corrected_poses(mid)))
     assert np.linalg.norm(err_mid[:3, 3]) < 0.01

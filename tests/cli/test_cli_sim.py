@@ -71,3 +71,32 @@ def test_dump_and_eval_round_trip(short_log: Path, tmp_path: Path) -> None:
     drift = run_tam("eval", "--gt", str(gt), "--est", str(ro))
     ape_row = next(line for line in drift.stdout.splitlines() if line.startswith("APE (origin"))
     assert float(ape_row.split()[3]) > 1e-4  # RO does drift from the truth
+
+
+def test_eval_of_ro_on_a_simulated_log_equals_evo(short_log: Path, tmp_path: Path) -> None:
+    """Our APE of RO against ground truth equals evo's on the files `tam dump` wrote."""
+    import copy
+
+    from evo.core import metrics, sync
+    from evo.tools import file_interface
+
+    from agent.evaluation import evaluate_files
+
+    gt, ro = tmp_path / "gt.tum", tmp_path / "ro.tum"
+    assert run_tam("dump", str(short_log), "--gt-out", str(gt), "--ro-out", str(ro)).returncode == 0
+    report = evaluate_files(gt.read_text(), ro.read_text(), 1.0)
+    ref, est = sync.associate_trajectories(
+        file_interface.read_tum_trajectory_file(str(gt)),
+        file_interface.read_tum_trajectory_file(str(ro)),
+        max_diff=0.01,
+    )
+    for align, ours in ((True, report.ape_se3), (False, report.ape_origin)):
+        aligned = copy.deepcopy(est)
+        if align:
+            aligned.align(ref)
+        else:
+            aligned.align_origin(ref)
+        ape = metrics.APE(metrics.PoseRelation.translation_part)
+        ape.process_data((ref, aligned))
+        assert ours.translation_m.rmse > 1e-3  # RO drifts: a real comparison
+        assert abs(ours.translation_m.rmse - ape.get_statistic(metrics.StatisticsType.rmse)) < 1e-6

@@ -32,7 +32,7 @@ class FcNoise:
     yaw_walk_rad_per_sqrt_s: float = float(np.deg2rad(0.02))
     tilt_error_rad: float = float(np.deg2rad(0.2))
     tilt_error_time_constant_s: float = 60.0
-    """A gravity-aided attitude filter: the tilt error wanders slowly (ARW ~2°/√h), not per second."""
+    """Gravity-aided attitude filter: tilt error wanders slowly (ARW ~2°/√h), not per second."""
     height_bias_walk_m_per_sqrt_s: float = 0.01
     gyro_white_rad_s: float = 0.002
     gyro_bias_rad_s: float = 0.0005

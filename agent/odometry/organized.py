@@ -37,49 +37,70 @@ wall's patch is ~0.5 m along the lines and ~2 m across them)."""
 
 
 class OrganizedCloud:
-    """A corrected sweep as a ``(scans, beams, 3)`` grid in ``odom`` (NaN where no return)."""
+    """A corrected sweep as a ``(scans, beams, 3)`` grid in ``odom`` (NaN where no return).
+
+    A cell's plane is fitted the first time a query lands on it and kept, so later rounds, and
+    later sweeps matching this one as a keyframe, only look it up.
+    """
 
     def __init__(self, grid_odom: FloatArray) -> None:
         self.grid = grid_odom
-        scans, beams, _ = grid_odom.shape
-        self.shape = (scans, beams)
         flat = grid_odom.reshape(-1, 3)
         valid = np.flatnonzero(np.all(np.isfinite(flat), axis=1))
-        keep = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
-        self._flat_index = keep
-        self.tree = cKDTree(flat[keep]) if keep.size else None
+        self.cells = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
+        self.points = flat[self.cells]
+        self.tree = cKDTree(self.points) if self.points.size else None
+        # Planes are fitted lazily, once per cell, for the cells matching actually asks about.
+        self._fitted = np.zeros(self.cells.size, dtype=bool)
+        self._ok = np.zeros(self.cells.size, dtype=bool)
+        self._normals = np.zeros((self.cells.size, 3))
+
+    def __len__(self) -> int:
+        return len(self.points)
 
     def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
-        """Planes for ``query`` points (``k`` is unused: the patch size is fixed)."""
-        empty = Geometry(np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3)))
+        """Planes for ``query`` points (``k`` is unused: the patch size is fixed).
+
+        The plane is anchored at the nearest cell, not at its patch's centroid: on a curved
+        surface (the fuselage) the centroid sits inside by a third of the sagitta and would bias
+        residuals.
+        """
         if self.tree is None or len(query) == 0:
-            return empty
+            return Geometry(np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3)))
         dist, j = self.tree.query(query, distance_upper_bound=max_distance_m)
         found = np.flatnonzero(np.isfinite(dist))
-        if found.size == 0:
-            return empty
-        s1, b1 = np.divmod(self._flat_index[j[found]], self.shape[1])
-        ds = np.arange(-PATCH_SCANS, PATCH_SCANS + 1)
-        db = np.arange(-PATCH_BEAMS, PATCH_BEAMS + 1)
-        ss = np.clip(s1[:, None, None] + ds[None, :, None], 0, self.shape[0] - 1)
-        bb = np.clip(b1[:, None, None] + db[None, None, :], 0, self.shape[1] - 1)
-        patch = self.grid[ss, bb].reshape(found.size, -1, 3)  # (M, P, 3)
-        anchor = self.grid[s1, b1]
-        w = np.all(np.isfinite(patch), axis=2)
-        patch = np.where(w[..., None], patch, 0.0)
-        w &= np.linalg.norm(patch - anchor[:, None, :], axis=2) < PATCH_RADIUS_M
-        lines_used = w.reshape(found.size, ds.size, db.size).sum(axis=2) >= 2
-        spans = lines_used[:, PATCH_SCANS] & (lines_used.sum(axis=1) >= 2)
-        n = w.sum(axis=1)
-        ok = spans & (n >= 5)
-        wf = w.astype(np.float64)
-        centre = np.einsum("mp,mpi->mi", wf, patch) / np.maximum(n, 1)[:, None]
-        d = (patch - centre[:, None, :]) * wf[..., None]
-        cov = np.einsum("mpi,mpj->mij", d, d) / np.maximum(n, 1)[:, None, None]
-        eigval, eigvec = np.linalg.eigh(cov)
-        ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
-        ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
-        ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
-        # Anchor the plane at the nearest point, not the centroid: on a curved surface (the
-        # fuselage) the centroid sits inside by a third of the sagitta and would bias residuals.
-        return Geometry(found[ok], anchor[ok], eigvec[ok, :, 0])
+        j = j[found]
+        new = np.unique(j[~self._fitted[j]])
+        if new.size:
+            self._ok[new], self._normals[new] = _patch_planes(self.grid, self.cells[new])
+            self._fitted[new] = True
+        good = self._ok[j]
+        return Geometry(found[good], self.points[j[good]], self._normals[j[good]])
+
+
+def _patch_planes(grid: FloatArray, cells: IntArray) -> tuple[npt.NDArray[np.bool_], FloatArray]:
+    """Plane normal of the patch around each of ``cells`` and whether it is a good plane."""
+    scans, beams, _ = grid.shape
+    s1, b1 = np.divmod(cells, beams)
+    ds = np.arange(-PATCH_SCANS, PATCH_SCANS + 1)
+    db = np.arange(-PATCH_BEAMS, PATCH_BEAMS + 1)
+    ss = np.clip(s1[:, None, None] + ds[None, :, None], 0, scans - 1)
+    bb = np.clip(b1[:, None, None] + db[None, None, :], 0, beams - 1)
+    patch = grid[ss, bb].reshape(cells.size, -1, 3)  # (M, P, 3)
+    anchor = grid[s1, b1]
+    w = np.all(np.isfinite(patch), axis=2)
+    patch = np.where(w[..., None], patch, 0.0)
+    w &= np.linalg.norm(patch - anchor[:, None, :], axis=2) < PATCH_RADIUS_M
+    lines_used = w.reshape(cells.size, ds.size, db.size).sum(axis=2) >= 2
+    spans = lines_used[:, PATCH_SCANS] & (lines_used.sum(axis=1) >= 2)
+    n = w.sum(axis=1)
+    wf = w.astype(np.float64)
+    centre = np.einsum("mp,mpi->mi", wf, patch) / np.maximum(n, 1)[:, None]
+    d = (patch - centre[:, None, :]) * wf[..., None]
+    cov = np.einsum("mpi,mpj->mij", d, d) / np.maximum(n, 1)[:, None, None]
+    eigval, eigvec = np.linalg.eigh(cov)
+    ok = spans & (n >= 5)
+    ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
+    ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
+    ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
+    return ok, eigvec[:, :, 0]

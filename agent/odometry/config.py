@@ -79,7 +79,6 @@ class MappingConfig(_Section):
     keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
     match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")
-    correspondence_rounds: int = Field(2, description="correspondence searches in refinement")
 
 
 class MotionConfig(_Section):

@@ -16,7 +16,7 @@ import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 from agent.odometry.config import MappingConfig
-from agent.odometry.correspondences import Geometry, TargetCloud
+from agent.odometry.correspondences import Geometry
 from agent.odometry.organized import OrganizedCloud
 
 FloatArray = npt.NDArray[np.float64]
@@ -75,14 +75,10 @@ class KeyframeMap:
             d = self._distances(T_odom_base[:3, 3])
             del self.keyframes[int(np.argmax(d))]
 
-    def targets(
-        self, position: FloatArray, exclude: Keyframe | None = None
-    ) -> tuple[TargetCloud, MultiPlaneTarget] | None:
-        """Corner and plane targets of the nearest keyframes (``exclude`` left out)."""
+    def nearest(self, position: FloatArray, exclude: Keyframe | None = None) -> list[Keyframe]:
+        """The ``match_keyframes`` keyframes nearest ``position`` (``exclude`` left out)."""
         candidates = [k for k in self.keyframes if k is not exclude]
         if not candidates:
-            return None
+            return []
         d = np.array([np.linalg.norm(k.T_odom_base[:3, 3] - position) for k in candidates])
-        chosen = [candidates[i] for i in np.argsort(d)[: self.config.match_keyframes]]
-        corners = TargetCloud(np.concatenate([k.corners for k in chosen]))
-        return corners, MultiPlaneTarget([k.surfaces for k in chosen])
+        return [candidates[i] for i in np.argsort(d)[: self.config.match_keyframes]]

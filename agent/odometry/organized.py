@@ -29,7 +29,7 @@ PATCH_BEAMS = 3
 """Neighbouring beams either side on each line."""
 PATCH_RADIUS_M = 3.0
 """Patch points farther than this from the nearest point are not used."""
-TREE_VOXEL_M = 0.1
+TREE_VOXEL_M = 0.2
 """The nearest-point tree holds one grid point per voxel of this size."""
 PATCH_SPREAD_RATIO = 0.005
 """A patch spans two lines by construction, so only a near-degenerate spread is refused (a far
@@ -94,10 +94,13 @@ def _patch_planes(grid: FloatArray, cells: IntArray) -> tuple[npt.NDArray[np.boo
     lines_used = w.reshape(cells.size, ds.size, db.size).sum(axis=2) >= 2
     spans = lines_used[:, PATCH_SCANS] & (lines_used.sum(axis=1) >= 2)
     n = w.sum(axis=1)
-    wf = w.astype(np.float64)
-    centre = np.einsum("mp,mpi->mi", wf, patch) / np.maximum(n, 1)[:, None]
-    d = (patch - centre[:, None, :]) * wf[..., None]
-    cov = np.einsum("mpi,mpj->mij", d, d) / np.maximum(n, 1)[:, None, None]
+    inv_n = 1.0 / np.maximum(n, 1)
+    centre = patch.sum(axis=1) * inv_n[:, None]  # invalid entries are zeros
+    d = np.where(w[..., None], patch - centre[:, None, :], 0.0)
+    cov = np.empty((cells.size, 3, 3))
+    for i in range(3):  # six products, not an einsum: several times faster on small axes
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = (d[..., i] * d[..., j]).sum(axis=1) * inv_n
     eigval, eigvec = np.linalg.eigh(cov)
     ok = spans & (n >= 5)
     ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]

@@ -69,6 +69,19 @@ def _rows(
     return r, J
 
 
+RESEARCH_ROTATION_RAD = 2e-4
+"""Correspondences are searched again only if ξ moved more than this (≈ 4 mm at 20 m)..."""
+RESEARCH_TRANSLATION_M = 4e-3
+"""...or this since the last search."""
+
+
+def _small(delta_xi: FloatArray) -> bool:
+    return bool(
+        np.linalg.norm(delta_xi[:3]) < RESEARCH_ROTATION_RAD
+        and np.linalg.norm(delta_xi[3:]) < RESEARCH_TRANSLATION_M
+    )
+
+
 def solve_correction(
     corners: SourcePoints,
     surfaces: SourcePoints,
@@ -87,12 +100,16 @@ def solve_correction(
     count = 0
     rms = float("nan")
     min_eig = float("nan")
+    xi_searched: FloatArray | None = None
     for _ in range(config.correspondence_rounds if rounds is None else rounds):
+        if xi_searched is not None and _small(xi - xi_searched):
+            break  # the pose hardly moved: the same correspondences would be found again
         p_c, _ = _moved(corners, xi, pivot)
         p_s, _ = _moved(surfaces, xi, pivot)
         k, dmax = config.neighbours, config.max_neighbour_distance_m
         lines = target_corners.fit_lines(p_c, k, dmax)
         planes = target_surfaces.fit_planes(p_s, k, dmax)
+        xi_searched = xi.copy()
         for _ in range(config.solver_iterations):
             p_c, a_c = _moved(corners, xi, pivot)
             p_s, a_s = _moved(surfaces, xi, pivot)

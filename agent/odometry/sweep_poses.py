@@ -42,9 +42,15 @@ class SweepPoses:
         pb = np.einsum("mij,mj->mi", Tb[:, :3, :3], p_base) + Tb[:, :3, 3]
         return np.asarray(pa + u * (pb - pa))
 
-    def transform_grid(self, points_base: FloatArray, valid: npt.NDArray[np.bool_]) -> FloatArray:
-        """The whole ``(scans, beams, 3)`` grid to odom; NaN where not ``valid``."""
-        flat = np.flatnonzero(valid)
-        grid = np.full(points_base.shape, np.nan)
-        grid.reshape(-1, 3)[flat] = self.transform(flat, points_base.reshape(-1, 3)[flat])
-        return grid
+    def transform_grid(
+        self, points_base: FloatArray, valid: npt.NDArray[np.bool_], beam_stride: int = 1
+    ) -> FloatArray:
+        """The ``(scans, beams, 3)`` grid (every ``beam_stride``-th beam) to odom; NaN where not
+        ``valid``."""
+        scans, beams, _ = points_base.shape
+        cols = np.arange(0, beams, beam_stride)
+        cells = (np.arange(scans)[:, None] * beams + cols[None, :]).reshape(-1)
+        keep = valid.reshape(-1)[cells]
+        grid = np.full((scans * cols.size, 3), np.nan)
+        grid[keep] = self.transform(cells[keep], points_base.reshape(-1, 3)[cells[keep]])
+        return grid.reshape(scans, cols.size, 3)

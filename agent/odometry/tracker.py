@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 from agent.lidar.sweeps import Sweep
 from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
-from agent.odometry.local_map import Keyframe, KeyframeMap
+from agent.odometry.local_map import Keyframe, KeyframeMap, MultiPlaneTarget
 from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
 from agent.odometry.organized import OrganizedCloud
 from agent.odometry.pose_track import PoseTrack
@@ -33,6 +33,8 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
+TARGET_BEAM_STRIDE = 2
+"""Every n-th beam of a sweep is kept as a matching target (0.5° steps: still cm-dense)."""
 CLOUD_VOXEL_M = 0.1
 """Downsampling of the corrected sweep cloud kept for display and export."""
 
@@ -139,6 +141,10 @@ class LidarOdometry:
         xi = np.zeros(6)
         result: SolveResult | None = None
         if self._previous is not None:
+            # Odometry: the previous corrected sweep. Mapping: plus the nearest keyframes.
+            frames = [self._previous]
+            if self._map is not None:
+                frames += self._map.nearest(pivot, exclude=self._previous)
             c_src, s_src = corners, surfaces
             if cfg.matching.extreme_only:
                 ec, es = feats.extreme_corner, feats.extreme_surface
@@ -147,25 +153,12 @@ class LidarOdometry:
             result = solve_correction(
                 c_src,
                 s_src,
-                TargetCloud(self._previous.corners),
-                self._previous.surfaces,
+                TargetCloud(np.concatenate([f.corners for f in frames])),
+                MultiPlaneTarget([f.surfaces for f in frames]),
                 pivot,
                 cfg.matching,
             )
             xi = result.xi
-        if self._map is not None:
-            targets = self._map.targets(pivot, exclude=self._previous)
-            if targets is not None:
-                result = solve_correction(
-                    corners,
-                    surfaces,
-                    *targets,
-                    pivot,
-                    cfg.matching,
-                    xi_init=xi,
-                    rounds=cfg.mapping.correspondence_rounds,
-                )
-                xi = result.xi
 
         still = False
         if self.corrections:
@@ -186,8 +179,10 @@ class LidarOdometry:
 
         corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self.ro.at(t))
         corners_odom = corrected.transform(feats.corner, pts[feats.corner])
-        grid_odom = corrected.transform_grid(sweep.points_base, np.isfinite(sweep.ranges_m))
-        cloud_odom = grid_odom.reshape(-1, 3)[feats.cloud]
+        grid_odom = corrected.transform_grid(
+            sweep.points_base, np.isfinite(sweep.ranges_m), beam_stride=TARGET_BEAM_STRIDE
+        )
+        cloud_odom = corrected.transform(feats.cloud, pts[feats.cloud])
         T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):

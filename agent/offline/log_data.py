@@ -13,7 +13,7 @@ from agent.lidar.sweeps import Scan
 from agent.offline.errors import OfflineError
 from agent.rawlog import RawLogError, RawLogReader
 from shared import conversions as conv
-from shared import msgs
+from shared import msgs, se3
 from shared.timeutil import NS_PER_S
 from shared.topics import (
     TOPIC_FC_ODOMETRY,
@@ -38,11 +38,13 @@ class PoseSeries:
         return int(self.stamps_ns.size)
 
 
-def _series(stamps: list[int], poses: list[FloatArray]) -> PoseSeries:
+def _series(stamps: list[int], poses: list[tuple[float, ...]]) -> PoseSeries:
+    """Poses from ``(x, y, z, qx, qy, qz, qw)`` rows, sorted by time, duplicates dropped."""
     if not stamps:
         return PoseSeries(np.empty(0, dtype=np.int64), np.empty((0, 4, 4)))
     t = np.asarray(stamps, dtype=np.int64)
-    T = np.stack(poses)
+    rows = np.asarray(poses, dtype=np.float64)
+    T = se3.from_translation_quaternion(rows[:, :3], rows[:, 3:])
     order = np.argsort(t, kind="stable")
     t, T = t[order], T[order]
     keep = np.concatenate([[True], np.diff(t) > 0])
@@ -70,8 +72,9 @@ class RawLogData:
         return (self.scans[-1].stamp_ns - self.scans[0].stamp_ns) / NS_PER_S
 
 
-def _pose_from_odometry(msg: msgs.Odometry) -> FloatArray:
-    return conv.pose_matrix(msg.pose.pose)
+def _pose_row(pose: msgs.Pose) -> tuple[float, ...]:
+    p, q = pose.position, pose.orientation
+    return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
 
 
 def load_poses(path: Path, topic: str) -> PoseSeries:
@@ -80,10 +83,10 @@ def load_poses(path: Path, topic: str) -> PoseSeries:
     if topic not in reader.topics():
         raise RawLogError(f"{path}: no {topic} messages in this log")
     stamps: list[int] = []
-    poses: list[FloatArray] = []
-    for _, _, msg in reader.messages([topic]):
+    poses: list[tuple[float, ...]] = []
+    for _, _, msg in reader.messages([topic], log_time_order=False):
         stamps.append(msg.header.stamp.to_ns())
-        poses.append(conv.pose_matrix(msg.pose.pose if topic == TOPIC_FC_ODOMETRY else msg.pose))
+        poses.append(_pose_row(msg.pose.pose if topic == TOPIC_FC_ODOMETRY else msg.pose))
     return _series(stamps, poses)
 
 
@@ -105,9 +108,9 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
             zero_angle_rad = 0.0
     T_base_mount: FloatArray | None = None
     ro_t: list[int] = []
-    ro_T: list[FloatArray] = []
+    ro_T: list[tuple[float, ...]] = []
     gt_t: list[int] = []
-    gt_T: list[FloatArray] = []
+    gt_T: list[tuple[float, ...]] = []
     enc_t: list[int] = []
     enc_p: list[float] = []
     scans: list[Scan] = []
@@ -115,7 +118,7 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
     if TOPIC_GROUND_TRUTH in topics:
         wanted.append(TOPIC_GROUND_TRUTH)
     try:
-        for _topic, _log_ns, msg in reader.messages(wanted):
+        for _topic, _log_ns, msg in reader.messages(wanted, log_time_order=False):
             if isinstance(msg, msgs.LaserScan):
                 period_ns = msg.time_increment * NS_PER_S if msg.time_increment > 0 else None
                 scan = Scan(msg.header.stamp.to_ns(), msg.ranges)
@@ -128,10 +131,10 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
                     enc_p.append(float(msg.position[0]))
             elif isinstance(msg, msgs.Odometry):
                 ro_t.append(msg.header.stamp.to_ns())
-                ro_T.append(_pose_from_odometry(msg))
+                ro_T.append(_pose_row(msg.pose.pose))
             elif isinstance(msg, msgs.PoseStamped):
                 gt_t.append(msg.header.stamp.to_ns())
-                gt_T.append(conv.pose_matrix(msg.pose))
+                gt_T.append(_pose_row(msg.pose))
             elif isinstance(msg, msgs.TFMessage) and T_base_mount is None:
                 for tf in msg.transforms:
                     if tf.child_frame_id == conv.FRAME_LASER_MOUNT:

@@ -129,15 +129,20 @@ class RawLogReader:
 
     # ------------------------------------------------------------ messages
 
-    def raw_messages(self, topics: list[str] | None = None) -> Iterator[RawMessage]:
-        """Messages as stored (CDR bytes), in log-time order."""
+    def raw_messages(
+        self, topics: list[str] | None = None, *, log_time_order: bool = True
+    ) -> Iterator[RawMessage]:
+        """Messages as stored (CDR bytes), in log-time order (or file order, which is faster,
+        with ``log_time_order=False``)."""
         wanted = None if topics is None else set(topics)
-        for channel, message in self._iter(wanted):
+        for channel, message in self._iter(wanted, log_time_order):
             yield RawMessage(
                 channel.topic, message.log_time, self._type_name(channel), message.data
             )
 
-    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+    def messages(
+        self, topics: list[str] | None = None, *, log_time_order: bool = True
+    ) -> Iterator[tuple[str, int, Any]]:
         """``(topic, log_time_ns, message)`` decoded with :func:`shared.msgs.decode`.
 
         Without ``topics``, topics whose type ``shared.msgs`` does not know are skipped;
@@ -151,7 +156,7 @@ class RawLogReader:
         unknown = set(topics or ()) & (set(self.topics()) - known)
         if unknown:
             raise RawLogError(f"{self.path}: no message type for topics {sorted(unknown)}")
-        for raw in self.raw_messages(sorted(known)):
+        for raw in self.raw_messages(sorted(known), log_time_order=log_time_order):
             try:
                 msg = msgs.decode(raw.type_name, raw.data)
             except msgs.MessageDecodeError as exc:
@@ -176,7 +181,9 @@ class RawLogReader:
         schema = self._schemas().get(channel.schema_id)
         return schema.name if schema is not None else ""
 
-    def _iter(self, wanted: set[str] | None) -> Iterator[tuple[Channel, Message]]:
+    def _iter(
+        self, wanted: set[str] | None, log_time_order: bool = True
+    ) -> Iterator[tuple[Channel, Message]]:
         channels = self._channels()
         with self.path.open("rb") as stream:
             try:
@@ -190,7 +197,8 @@ class RawLogReader:
                     stream, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT_BYTES
                 )
                 for _, channel, message in reader.iter_messages(
-                    topics=None if wanted is None else sorted(wanted), log_time_order=True
+                    topics=None if wanted is None else sorted(wanted),
+                    log_time_order=log_time_order,
                 ):
                     yield channel, message
             except DAMAGE_ERRORS as exc:

@@ -53,14 +53,14 @@ class MatchingConfig(_Section):
         description="sweep-to-sweep matching with extreme features only (the thesis); all "
         "corners and downsampled surfaces are ~3x more accurate on the simulator",
     )
-    source_surface_voxel_m: float = Field(0.6, description="downsampling of sweep surfaces")
+    source_surface_voxel_m: float = Field(1.0, description="downsampling of sweep surfaces")
     neighbours: int = Field(5, description="target points per line/plane fit")
     max_neighbour_distance_m: float = Field(1.0, description="farthest target point used in a fit")
     max_residual_m: float = Field(0.2, description="correspondences farther are dropped")
     robust_scale_m: float = Field(
         0.02, description="Cauchy loss scale: residuals beyond count less"
     )
-    correspondence_rounds: int = Field(4, description="correspondence searches per sweep")
+    correspondence_rounds: int = Field(3, description="correspondence searches per sweep")
     solver_iterations: int = Field(2, description="Gauss-Newton steps per correspondence round")
     point_sigma_m: float = Field(0.02, description="σ of a point-to-line/plane residual")
     prior_sigma_rad: float = Field(0.02, description="RO prior: rotation increment σ per sweep")

@@ -27,8 +27,6 @@ PATCH_SCANS = 1
 """Adjacent scan lines either side in a patch."""
 PATCH_BEAMS = 3
 """Neighbouring beams either side on each line."""
-PATCH_RADIUS_M = 3.0
-"""Patch points farther than this from the nearest point are not used."""
 TREE_VOXEL_M = 0.2
 """The nearest-point tree holds one grid point per voxel of this size."""
 PATCH_SPREAD_RATIO = 0.005
@@ -50,7 +48,9 @@ class OrganizedCloud:
         self.cells = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
         self.points = flat[self.cells]
         self.tree = cKDTree(self.points) if self.points.size else None
-        # Planes are fitted lazily, once per cell, for the cells matching actually asks about.
+        # Planes are fitted lazily, once per cell, for the cells matching actually asks about,
+        # from window sums of the grid's moments (a summed-area table built at first use).
+        self._moments: FloatArray | None = None
         self._fitted = np.zeros(self.cells.size, dtype=bool)
         self._ok = np.zeros(self.cells.size, dtype=bool)
         self._normals = np.zeros((self.cells.size, 3))
@@ -72,37 +72,56 @@ class OrganizedCloud:
         j = j[found]
         new = np.unique(j[~self._fitted[j]])
         if new.size:
-            self._ok[new], self._normals[new] = _patch_planes(self.grid, self.cells[new])
+            if self._moments is None:
+                self._moments = _summed_moments(self.grid)
+            self._ok[new], self._normals[new] = _patch_planes(
+                self._moments, self.grid.shape[1], self.cells[new]
+            )
             self._fitted[new] = True
         good = self._ok[j]
         return Geometry(found[good], self.points[j[good]], self._normals[j[good]])
 
 
-def _patch_planes(grid: FloatArray, cells: IntArray) -> tuple[npt.NDArray[np.bool_], FloatArray]:
-    """Plane normal of the patch around each of ``cells`` and whether it is a good plane."""
-    scans, beams, _ = grid.shape
-    s1, b1 = np.divmod(cells, beams)
-    ds = np.arange(-PATCH_SCANS, PATCH_SCANS + 1)
-    db = np.arange(-PATCH_BEAMS, PATCH_BEAMS + 1)
-    ss = np.clip(s1[:, None, None] + ds[None, :, None], 0, scans - 1)
-    bb = np.clip(b1[:, None, None] + db[None, None, :], 0, beams - 1)
-    patch = grid[ss, bb].reshape(cells.size, -1, 3)  # (M, P, 3)
-    anchor = grid[s1, b1]
-    w = np.all(np.isfinite(patch), axis=2)
-    patch = np.where(w[..., None], patch, 0.0)
-    w &= np.linalg.norm(patch - anchor[:, None, :], axis=2) < PATCH_RADIUS_M
-    lines_used = w.reshape(cells.size, ds.size, db.size).sum(axis=2) >= 2
-    spans = lines_used[:, PATCH_SCANS] & (lines_used.sum(axis=1) >= 2)
-    n = w.sum(axis=1)
-    inv_n = 1.0 / np.maximum(n, 1)
-    centre = patch.sum(axis=1) * inv_n[:, None]  # invalid entries are zeros
-    d = np.where(w[..., None], patch - centre[:, None, :], 0.0)
+def _summed_moments(grid: FloatArray) -> FloatArray:
+    """Summed-area table ``(scans + 1, beams + 1, 10)`` of [1, x, y, z, xx, xy, xz, yy, yz, zz]
+    over the valid cells, relative to the grid's mean point (for numerical headroom)."""
+    valid = np.all(np.isfinite(grid), axis=2)
+    origin = grid[valid].mean(axis=0) if valid.any() else np.zeros(3)
+    p = np.where(valid[..., None], grid - origin, 0.0)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    m = np.stack([valid.astype(np.float64), x, y, z, x * x, x * y, x * z, y * y, y * z, z * z], -1)
+    table = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1, m.shape[2]))
+    table[1:, 1:] = m.cumsum(axis=0).cumsum(axis=1)
+    return table
+
+
+def _window(
+    table: FloatArray, s0: IntArray, s1: IntArray, b0: IntArray, b1: IntArray
+) -> FloatArray:
+    """Sums over rows ``[s0, s1)`` and columns ``[b0, b1)`` from a summed-area table."""
+    return table[s1, b1] - table[s0, b1] - table[s1, b0] + table[s0, b0]
+
+
+def _patch_planes(
+    table: FloatArray, beams: int, cells: IntArray
+) -> tuple[npt.NDArray[np.bool_], FloatArray]:
+    """Plane normal of the patch (adjacent scan lines × neighbouring beams) around each of
+    ``cells``, and whether it is a good plane: spans two lines, thin, not a line."""
+    scans = table.shape[0] - 1
+    s, b = np.divmod(cells, beams)
+    s0, s1 = np.maximum(s - PATCH_SCANS, 0), np.minimum(s + PATCH_SCANS + 1, scans)
+    b0, b1 = np.maximum(b - PATCH_BEAMS, 0), np.minimum(b + PATCH_BEAMS + 1, beams)
+    total = _window(table, s0, s1, b0, b1)
+    centre_line = _window(table, s, s + 1, b0, b1)[:, 0]
+    n = total[:, 0]
+    inv_n = 1.0 / np.maximum(n, 1.0)
+    mean = total[:, 1:4] * inv_n[:, None]
+    second = total[:, 4:10] * inv_n[:, None]
     cov = np.empty((cells.size, 3, 3))
-    for i in range(3):  # six products, not an einsum: several times faster on small axes
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = (d[..., i] * d[..., j]).sum(axis=1) * inv_n
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        cov[:, i, j] = cov[:, j, i] = second[:, k] - mean[:, i] * mean[:, j]
     eigval, eigvec = np.linalg.eigh(cov)
-    ok = spans & (n >= 5)
+    ok = (n >= 5) & (centre_line >= 2) & (n - centre_line >= 2)
     ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
     ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2

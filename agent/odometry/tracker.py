@@ -35,8 +35,6 @@ logger = logging.getLogger(__name__)
 
 TARGET_BEAM_STRIDE = 2
 """Every n-th beam of a sweep is kept as a matching target (0.5° steps: still cm-dense)."""
-CLOUD_VOXEL_M = 0.1
-"""Downsampling of the corrected sweep cloud kept for display and export."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +53,7 @@ class SweepResult:
     index: int
     correction: SweepCorrection
     T_odom_base_end: FloatArray
-    cloud_odom: FloatArray  # downsampled corrected sweep
+    cloud_odom: FloatArray  # voxel-downsampled corrected sweep; empty unless asked for
     health: SweepHealth
 
 
@@ -67,7 +65,6 @@ class _Features:
     extreme_corner: npt.NDArray[np.bool_]
     surface: IntArray
     extreme_surface: npt.NDArray[np.bool_]
-    cloud: IntArray
 
 
 def _features(sweep: Sweep, config: TamConfig) -> _Features:
@@ -78,14 +75,11 @@ def _features(sweep: Sweep, config: TamConfig) -> _Features:
     keep = voxel_first_indices(pts[surf], config.matching.source_surface_voxel_m)
     extreme = f.extreme_surface.reshape(-1)[surf]
     keep = np.union1d(keep, np.flatnonzero(extreme))
-    valid = np.flatnonzero(np.isfinite(sweep.ranges_m))
-    cloud = valid[voxel_first_indices(pts[valid], CLOUD_VOXEL_M)]
     return _Features(
         corner=corner,
         extreme_corner=f.extreme_corner.reshape(-1)[corner],
         surface=surf[keep],
         extreme_surface=extreme[keep],
-        cloud=cloud,
     )
 
 
@@ -102,6 +96,8 @@ class LidarOdometry:
     ro: PoseTrack = field(default_factory=PoseTrack)
     corrections: deque[SweepCorrection] = field(default_factory=deque)
     keep_all_corrections: bool = True
+    cloud_voxel_m: float | None = None
+    """Voxel size of the corrected sweep cloud returned with each result (None: no cloud)."""
     _previous: Keyframe | None = None
     _map: KeyframeMap | None = None
 
@@ -182,7 +178,11 @@ class LidarOdometry:
         grid_odom = corrected.transform_grid(
             sweep.points_base, np.isfinite(sweep.ranges_m), beam_stride=TARGET_BEAM_STRIDE
         )
-        cloud_odom = corrected.transform(feats.cloud, pts[feats.cloud])
+        cloud_odom = np.empty((0, 3))
+        if self.cloud_voxel_m is not None:
+            valid = np.flatnonzero(np.isfinite(sweep.ranges_m))
+            cells = valid[voxel_first_indices(pts[valid], self.cloud_voxel_m)]
+            cloud_odom = corrected.transform(cells, pts[cells])
         T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):

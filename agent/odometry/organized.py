@@ -29,6 +29,9 @@ PATCH_BEAMS = 3
 """Neighbouring beams either side on each line."""
 TREE_VOXEL_M = 0.2
 """The nearest-point tree holds one grid point per voxel of this size."""
+MIN_PATCH_SPREAD_M = 0.05
+"""A patch narrower than this in its second direction has a normal that range noise tilts (and
+biases toward the beams): not used."""
 PATCH_SPREAD_RATIO = 0.005
 """A patch spans two lines by construction, so only a near-degenerate spread is refused (a far
 wall's patch is ~0.5 m along the lines and ~2 m across them)."""
@@ -125,4 +128,5 @@ def _patch_planes(
     ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
     ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
+    ok &= eigval[:, 1] > MIN_PATCH_SPREAD_M**2
     return ok, eigvec[:, :, 0]

@@ -20,13 +20,19 @@ SCAN_PERIOD_NS = 25_000_000
 SPIN_RAD_S = np.pi
 T_BASE_MOUNT = se3.from_rotvec_translation([0.0, np.pi / 2, 0.0], [0.1, 0.0, -0.1])
 START_NS = 1_767_225_600 * 1_000_000_000
+MAX_RANGE_M = 30.0
 
 
-def cast_room(origins: FloatArray, dirs: FloatArray) -> FloatArray:
+def cast_room(
+    origins: FloatArray,
+    dirs: FloatArray,
+    room_min: FloatArray = ROOM_MIN,
+    room_max: FloatArray = ROOM_MAX,
+) -> FloatArray:
     """Distance from inside the box to its walls along unit ``dirs``."""
     with np.errstate(divide="ignore"):
-        t_hi = (ROOM_MAX - origins) / dirs
-        t_lo = (ROOM_MIN - origins) / dirs
+        t_hi = (room_max - origins) / dirs
+        t_lo = (room_min - origins) / dirs
     t = np.where(dirs > 0, t_hi, np.where(dirs < 0, t_lo, np.inf))
     return np.min(t, axis=1)
 
@@ -48,6 +54,7 @@ def simulate_scans(
     zero_angle_rad: float = 0.0,
     noise_m: float = 0.0,
     seed: int = 0,
+    room: tuple[FloatArray, FloatArray] = (ROOM_MIN, ROOM_MAX),
 ) -> tuple[list[Scan], FloatArray, FloatArray]:
     """Scans of the room from a trajectory ``t_ns (M,) → T_odom_base (M,4,4)``, each beam cast from
     its own pose and servo angle. Returns scans and an encoder series (stamps, raw angle)."""
@@ -66,7 +73,8 @@ def simulate_scans(
         T = trajectory(t)
         origins = np.einsum("mij,j->mi", T[:, :3, :3], T_BASE_MOUNT[:3, 3]) + T[:, :3, 3]
         dirs = np.einsum("mij,mj->mi", T[:, :3, :3], dir_base)
-        r = cast_room(origins, dirs) + rng.normal(0.0, noise_m, alpha.size)
+        r = cast_room(origins, dirs, *room) + rng.normal(0.0, noise_m, alpha.size)
+        r[r > MAX_RANGE_M] = np.inf
         scans.append(Scan(int(t0), r.astype(np.float32), BEAM_PERIOD_NS))
     enc_t = START_NS + np.arange(0, n_scans * SCAN_PERIOD_NS + 50_000_000, 5_000_000)
     enc_raw = np.mod(SPIN_RAD_S * (enc_t - START_NS) / 1e9, 2 * np.pi)

@@ -46,11 +46,12 @@ class SweepPoses:
         self, points_base: FloatArray, valid: npt.NDArray[np.bool_], beam_stride: int = 1
     ) -> FloatArray:
         """The ``(scans, beams, 3)`` grid (every ``beam_stride``-th beam) to odom; NaN where not
-        ``valid``."""
-        scans, beams, _ = points_base.shape
-        cols = np.arange(0, beams, beam_stride)
-        cells = (np.arange(scans)[:, None] * beams + cols[None, :]).reshape(-1)
-        keep = valid.reshape(-1)[cells]
-        grid = np.full((scans * cols.size, 3), np.nan)
-        grid[keep] = self.transform(cells[keep], points_base.reshape(-1, 3)[cells[keep]])
-        return grid.reshape(scans, cols.size, 3)
+        ``valid``. One batched matrix product per scan instead of a matrix per point."""
+        p = points_base[:, ::beam_stride]
+        u = self._u[:, ::beam_stride, None]
+        Ra, Rb = self.T_first[:, :3, :3], self.T_last[:, :3, :3]
+        pa = p @ Ra.transpose(0, 2, 1) + self.T_first[:, None, :3, 3]
+        pb = p @ Rb.transpose(0, 2, 1) + self.T_last[:, None, :3, 3]
+        grid = pa + u * (pb - pa)
+        grid[~valid[:, ::beam_stride]] = np.nan
+        return np.asarray(grid)

@@ -34,33 +34,31 @@ class ScanFeatures:
     surface: BoolArray
 
 
+def _window_sums(a: FloatArray, half: int) -> FloatArray:
+    """Sum over beams ``i-half .. i+half`` along the last axis (0 where the window leaves the
+    scan), by cumulative sums: two passes, not one per offset."""
+    beams = a.shape[-1]
+    width = 2 * half + 1
+    cs = np.zeros((*a.shape[:-1], beams + 1))
+    np.cumsum(a, axis=-1, out=cs[..., 1:])
+    out = np.zeros_like(a)
+    out[..., half : beams - half] = cs[..., width:] - cs[..., : beams + 1 - width]
+    return out
+
+
 def smoothness(x: FloatArray, y: FloatArray, valid: BoolArray, window: int) -> FloatArray:
     """Eq. 7-1 in the scan plane: c = |Σ_j (X_i − X_j)| / (|S|·|X_i|); NaN if undefined."""
     half = window // 2
     n_neighbours = 2 * half
-    beams = x.shape[-1]
-    sum_x = np.zeros_like(x)
-    sum_y = np.zeros_like(y)
-    window_ok = valid.copy()
-    for shift in range(1, half + 1):  # loop over the window offsets, not over beams
-        for sign in (-1, 1):
-            lo, hi = max(0, sign * shift), beams + min(0, sign * shift)
-            sx = np.zeros_like(x)
-            sy = np.zeros_like(y)
-            ok = np.zeros_like(valid)
-            sx[..., lo - sign * shift : hi - sign * shift] = x[..., lo:hi]
-            sy[..., lo - sign * shift : hi - sign * shift] = y[..., lo:hi]
-            ok[..., lo - sign * shift : hi - sign * shift] = valid[..., lo:hi]
-            sum_x += sx
-            sum_y += sy
-            window_ok &= ok
-    dx = n_neighbours * x - sum_x
-    dy = n_neighbours * y - sum_y
-    norm = np.hypot(x, y)
+    x0, y0 = np.where(valid, x, 0.0), np.where(valid, y, 0.0)
+    dx = (n_neighbours + 1) * x0 - _window_sums(x0, half)
+    dy = (n_neighbours + 1) * y0 - _window_sums(y0, half)
+    window_ok = _window_sums(valid.astype(np.float64), half) > n_neighbours + 0.5
+    norm = np.hypot(x0, y0)
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.hypot(dx, dy) / (n_neighbours * norm)
     c[~window_ok] = np.nan
-    return c
+    return np.asarray(c)
 
 
 def reliable_mask(ranges_m: FloatArray, valid: BoolArray, params: RegistrationConfig) -> BoolArray:

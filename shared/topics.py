@@ -12,3 +12,17 @@ TOPIC_CAMERA = "/camera/image/compressed"
 TOPIC_TAM_POSE = "/tam/pose"
 TOPIC_TAM_SWEEP = "/tam/sweep"
 TOPIC_TAM_STATUS = "/tam/status"
+
+TOPIC_TYPES: dict[str, str] = {
+    TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
+    TOPIC_JOINT_STATES: "sensor_msgs/msg/JointState",
+    TOPIC_FC_ODOMETRY: "nav_msgs/msg/Odometry",
+    TOPIC_IMU: "sensor_msgs/msg/Imu",
+    TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
+    TOPIC_GROUND_TRUTH: "geometry_msgs/msg/PoseStamped",
+    TOPIC_CAMERA: "sensor_msgs/msg/CompressedImage",
+    TOPIC_TAM_POSE: "nav_msgs/msg/Odometry",
+    TOPIC_TAM_SWEEP: "sensor_msgs/msg/PointCloud2",
+    TOPIC_TAM_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+"""ROS 2 type of every topic (DESIGN §4); Zenoh payloads on ``tam/<id>/<topic>`` are its CDR."""

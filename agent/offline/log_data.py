@@ -101,6 +101,7 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
     for needed in (TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY):
         if needed not in topics:
             raise RawLogError(f"{path}: no {needed} messages: not a TAM raw log")
+    damage = reader.damage
     if zero_angle_rad is None:
         zero_angle_rad = reader.zero_angle_rad()
         if zero_angle_rad is None:
@@ -142,7 +143,7 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
     except RawLogError as exc:
         if not scans:
             raise
-        logger.warning("%s", exc)
+        damage = str(exc)
     if T_base_mount is None:
         raise RawLogError(f"{path}: no /tf_static base_link → laser_mount transform")
     if len(ro_t) < 2 or len(enc_t) < 2 or len(scans) < 2:
@@ -157,7 +158,7 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
         encoder_stamps_ns=np.asarray(enc_t, dtype=np.int64)[enc_order],
         encoder_raw_rad=np.asarray(enc_p)[enc_order],
         scans=sorted(scans, key=lambda s: s.stamp_ns),
-        damage=reader.damage,
+        damage=damage,
     )
 
 

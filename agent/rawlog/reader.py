@@ -14,10 +14,11 @@ import logging
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import IO, Any, NamedTuple
 
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Schema
+from mcap.data_stream import ReadDataStream
+from mcap.reader import SeekingReader, breakup_chunk
+from mcap.records import Channel, Chunk, Message, Schema
 from mcap.summary import Summary
 
 from agent.rawlog.errors import RawLogError
@@ -193,18 +194,38 @@ class RawLogReader:
                         if channel is not None and (wanted is None or channel.topic in wanted):
                             yield channel, message
                     return
+                if not log_time_order:
+                    yield from self._iter_chunks_in_file_order(stream, wanted)
+                    return
                 reader = SeekingReader(
                     stream, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT_BYTES
                 )
                 for _, channel, message in reader.iter_messages(
-                    topics=None if wanted is None else sorted(wanted),
-                    log_time_order=log_time_order,
+                    topics=None if wanted is None else sorted(wanted), log_time_order=True
                 ):
                     yield channel, message
             except DAMAGE_ERRORS as exc:
                 raise RawLogError(
                     f"{self.path}: damaged while reading ({type(exc).__name__}: {exc})"
                 ) from None
+
+    def _iter_chunks_in_file_order(
+        self, stream: IO[bytes], wanted: set[str] | None
+    ) -> Iterator[tuple[Channel, Message]]:
+        """Chunk by chunk, streaming: a damaged chunk stops the iteration after every message
+        of the chunks before it was yielded (mcap's unordered queue decompresses all first)."""
+        summary = self._summary
+        assert summary is not None
+        channels = summary.channels
+        wanted_ids = {cid for cid, ch in channels.items() if wanted is None or ch.topic in wanted}
+        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if wanted is not None and not (set(index.message_index_offsets) & wanted_ids):
+                continue
+            stream.seek(index.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(stream))
+            for record in breakup_chunk(chunk, validate_crc=True):
+                if isinstance(record, Message) and record.channel_id in wanted_ids:
+                    yield channels[record.channel_id], record
 
     def _read_indexed_metadata(self) -> dict[str, dict[str, str]]:
         with self.path.open("rb") as stream:

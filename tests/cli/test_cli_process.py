@@ -66,3 +66,18 @@ def test_config_round_trips_through_yaml(tmp_path: Path, short_log: Path) -> Non
                    "--no-progress")  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "enabled: false" in (tmp_path / "t.config.yaml").read_text()
+
+
+def test_corrupted_chunk_gives_poses_up_to_the_damage(short_log: Path, tmp_path: Path) -> None:
+    data = bytearray(short_log.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 4000] = bytes(b ^ 0x5A for b in data[middle : middle + 4000])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    out = tmp_path / "t.tum"
+    done = run_tam("process", str(bad), "--out", str(out), "--no-progress")
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    assert "damaged" in done.stderr
+    stamps, _ = _poses(out)
+    assert 1.0 < (stamps[-1] - stamps[0]) / 1e9 < 5.5

@@ -1,0 +1,112 @@
+"""``run_server(...)``: build settings, run uvicorn, print the one URL line (DESIGN §2).
+
+Wired to ``tam server [--host --port --dev --zenoh-listen --zenoh-connect --data-dir]``. Prints
+``TAM ground station: http://127.0.0.1:<port>`` (flushed) once uvicorn listens, and in dev the
+generated operator password on stderr; SIGINT/SIGTERM shut down cleanly (Zenoh closed) and
+return 0. Bad settings or a port in use raise a one-line :class:`~server.errors.ServerError`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import socket
+import sys
+import threading
+from collections.abc import Callable, Generator, Sequence
+from pathlib import Path
+from typing import Any
+
+import uvicorn
+from fastapi import FastAPI
+
+from server.app import create_app
+from server.errors import StartupError
+from server.settings import DEFAULT_HOST, DEFAULT_PORT, load_settings
+
+URL_LINE = "TAM ground station: http://{host}:{port}"
+LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost", "0.0.0.0", "::", "::1"})
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Server(uvicorn.Server):
+    """uvicorn that prints the URL line once listening and does not re-raise the signal."""
+
+    def __init__(self, config: uvicorn.Config, on_listening: Callable[[int], None]) -> None:
+        super().__init__(config)
+        self._on_listening = on_listening
+
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+        await super().startup(sockets)
+        if self.started and not self.should_exit:
+            port = self.servers[0].sockets[0].getsockname()[1] if self.servers else 0
+            self._on_listening(int(port))
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Generator[None, None, None]:
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = {sig: signal.signal(sig, self.handle_exit) for sig in HANDLED_SIGNALS}
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+
+def _url_host(host: str) -> str:
+    return "127.0.0.1" if host in LOOPBACK_NAMES else host
+
+
+def run_server(
+    host: str = DEFAULT_HOST,
+    port: int = DEFAULT_PORT,
+    dev: bool = False,
+    zenoh_listen: Sequence[str] | None = None,
+    zenoh_connect: Sequence[str] | None = None,
+    data_dir: Path | None = None,
+    extensions: Sequence[Callable[[FastAPI], None]] = (),
+) -> int:
+    """Run the ground station until SIGINT/SIGTERM; 0 after a clean shutdown."""
+    values: dict[str, Any] = {"host": host, "port": port, "dev": dev}
+    if zenoh_listen:
+        values["zenoh_listen"] = list(zenoh_listen)
+    if zenoh_connect:
+        values["zenoh_connect"] = list(zenoh_connect)
+    if data_dir is not None:
+        values["data_dir"] = Path(data_dir)
+    settings = load_settings(**values)
+    app = create_app(settings, extensions)
+
+    def on_listening(bound_port: int) -> None:
+        sys.stdout.write(URL_LINE.format(host=_url_host(settings.host), port=bound_port) + "\n")
+        sys.stdout.flush()
+        if settings.dev and settings.operator_password_generated:
+            assert settings.operator_password is not None
+            password = settings.operator_password.get_secret_value()
+            sys.stderr.write(f"TAM operator password (dev): {password}\n")
+            sys.stderr.flush()
+
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="warning",
+        access_log=False,
+        lifespan="on",
+        ws="websockets-sansio",
+    )
+    server = _Server(config, on_listening)
+    try:
+        server.run()
+    except SystemExit as exc:
+        error = getattr(app.state, "startup_error", None)
+        if error is not None:
+            raise StartupError(str(error).splitlines()[0]) from None
+        raise StartupError(f"the server could not start on {host}:{port}") from exc
+    if not server.started:
+        error = getattr(app.state, "startup_error", None)
+        detail = str(error).splitlines()[0] if error else f"could not listen on {host}:{port}"
+        raise StartupError(detail)
+    return 0

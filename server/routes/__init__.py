@@ -1,0 +1,1 @@
+"""HTTP routes of the server, one module per resource (DESIGN §8)."""

@@ -1,0 +1,29 @@
+"""``GET /api/drones`` and ``GET /api/drones/{id}``: the latest state of each drone."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, status
+
+from server.deps import RegistryDep, ViewerDep
+from server.views import drone_json
+from shared.keys import ZenohKeyError, validate_drone_id
+
+router = APIRouter(prefix="/api/drones")
+
+
+@router.get("")
+async def list_drones(registry: RegistryDep, _: ViewerDep) -> list[dict[str, Any]]:
+    return [drone_json(s) for s in registry.snapshot()]
+
+
+@router.get("/{drone_id}")
+async def get_drone(drone_id: str, registry: RegistryDep, _: ViewerDep) -> dict[str, Any]:
+    try:
+        state = registry.drone(validate_drone_id(drone_id))
+    except ZenohKeyError:
+        state = None
+    if state is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such drone")
+    return drone_json(state)

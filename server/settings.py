@@ -1,0 +1,108 @@
+"""Server settings (``TAM_*`` environment variables or keyword arguments).
+
+Outside ``dev`` the server refuses to start without an operator password and a secret key that is
+not a default one; in ``dev`` missing ones are generated at random and
+:attr:`ServerSettings.operator_password` holds the generated password so the CLI can print it.
+"""
+
+from __future__ import annotations
+
+import secrets
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, SecretStr, ValidationError, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from server.errors import SettingsError
+from shared.zenoh_config import DEFAULT_ENDPOINT
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8000
+MIN_SECRET_KEY_CHARS = 16
+MIN_PASSWORD_CHARS = 8
+GENERATED_SECRET_BYTES = 32
+GENERATED_PASSWORD_BYTES = 9
+DEFAULT_SECRETS = frozenset(
+    {"", "changeme", "change-me", "secret", "default", "password", "tam", "dev", "insecure"}
+)
+"""Secret keys / passwords that count as defaults (refused outside dev, case-insensitive)."""
+
+
+def default_data_dir() -> Path:
+    """``~/.local/share/tam``: where flights and state are kept."""
+    return Path.home() / ".local" / "share" / "tam"
+
+
+def default_web_dir() -> Path:
+    """The installed ``web/`` package folder (the operator UI), or the repo's ``web/``."""
+    try:
+        import web
+
+        if web.__file__ is not None:
+            return Path(web.__file__).parent
+    except ImportError:
+        pass
+    return Path(__file__).resolve().parents[1] / "web"
+
+
+def _is_default(value: SecretStr | None) -> bool:
+    return value is None or value.get_secret_value().strip().lower() in DEFAULT_SECRETS
+
+
+class ServerSettings(BaseSettings):
+    """Everything the server needs to start; see the module docstring for the dev rules."""
+
+    model_config = SettingsConfigDict(env_prefix="TAM_", extra="forbid")
+
+    host: str = DEFAULT_HOST
+    port: int = Field(default=DEFAULT_PORT, ge=0, le=65535)
+    zenoh_listen: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT])
+    zenoh_connect: list[str] = Field(default_factory=list)
+    operator_password: SecretStr | None = None
+    viewer_password: SecretStr | None = None
+    secret_key: SecretStr | None = None
+    dev: bool = False
+    data_dir: Path = Field(default_factory=default_data_dir)
+    web_dir: Path = Field(default_factory=default_web_dir)
+    operator_password_generated: bool = False
+    """True when ``dev`` generated the operator password (the CLI then prints it)."""
+
+    @model_validator(mode="after")
+    def _secure_outside_dev(self) -> ServerSettings:
+        if self.dev:
+            if _is_default(self.secret_key):
+                self.secret_key = SecretStr(secrets.token_urlsafe(GENERATED_SECRET_BYTES))
+            if _is_default(self.operator_password):
+                self.operator_password = SecretStr(secrets.token_urlsafe(GENERATED_PASSWORD_BYTES))
+                self.operator_password_generated = True
+            return self
+        if _is_default(self.operator_password):
+            raise ValueError("set TAM_OPERATOR_PASSWORD (or use --dev)")
+        assert self.operator_password is not None
+        if len(self.operator_password.get_secret_value()) < MIN_PASSWORD_CHARS:
+            raise ValueError(f"TAM_OPERATOR_PASSWORD: at least {MIN_PASSWORD_CHARS} characters")
+        if _is_default(self.secret_key):
+            raise ValueError("refusing to start with a default secret: set TAM_SECRET_KEY")
+        assert self.secret_key is not None
+        if len(self.secret_key.get_secret_value()) < MIN_SECRET_KEY_CHARS:
+            raise ValueError(f"TAM_SECRET_KEY needs at least {MIN_SECRET_KEY_CHARS} characters")
+        return self
+
+    def secret_bytes(self) -> bytes:
+        """The session-signing key (always set after validation)."""
+        assert self.secret_key is not None
+        return self.secret_key.get_secret_value().encode()
+
+
+def load_settings(**values: Any) -> ServerSettings:
+    """Settings from ``values`` over ``TAM_*`` variables; :class:`SettingsError` (one line) if
+    they are refused."""
+    try:
+        return ServerSettings(**values)
+    except ValidationError as exc:
+        errors = exc.errors()
+        first = errors[0] if errors else {"msg": str(exc), "loc": ()}
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        message = str(first.get("msg", "invalid settings")).removeprefix("Value error, ")
+        raise SettingsError(f"{where}: {message}" if where else message) from None

@@ -1,0 +1,236 @@
+"""Latest state of every drone, fed by :mod:`server.ingest` on the asyncio loop thread.
+
+Listeners (the websocket hub, the 3D scene) are called on the loop thread after each update as
+``callback(drone_id, topic, msg)``: ``topic`` is a data topic (``/tam/pose``...) with its decoded
+message, or :data:`EVENT_ONLINE` / :data:`EVENT_OFFLINE` with ``msg=None``. Raw listeners get every
+received payload as ``callback(drone_id, topic, recv_time_ns, raw_bytes)`` on the Zenoh thread
+that received it (for the flight recorder: they must not block).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from server.clouds import xyz_from_pointcloud2
+from server.trajectory import Trajectory
+from shared import msgs
+from shared.conversions import pose_matrix
+from shared.timeutil import NS_PER_S
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
+
+log = logging.getLogger(__name__)
+
+EVENT_ONLINE = "online"
+EVENT_OFFLINE = "offline"
+OFFLINE_AFTER_S = 2.0
+"""A drone with no message for this long is shown offline."""
+
+Listener = Callable[[str, str, Any], None]
+RawListener = Callable[[str, str, int, bytes], None]
+
+
+@dataclass(slots=True)
+class PoseSample:
+    """A corrected pose: stamp (epoch ns) and ``T_odom_base`` (4×4)."""
+
+    stamp_ns: int
+    T_odom_base: npt.NDArray[np.float64]
+
+
+@dataclass(slots=True)
+class SweepSample:
+    """The latest corrected sweep: stamp (epoch ns) and points (N, 3) float32 in ``odom``."""
+
+    stamp_ns: int
+    points_odom: npt.NDArray[np.float32]
+
+
+@dataclass(slots=True)
+class DroneState:
+    """What the server knows of one drone. Read it on the loop thread."""
+
+    id: str
+    online: bool = False
+    last_seen_ns: int | None = None
+    """Wall-clock receive time of the last message or liveliness change (epoch ns)."""
+    last_seen_monotonic_ns: int | None = None
+    pose: PoseSample | None = None
+    status: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sweep: SweepSample | None = None
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    ro_trajectory: Trajectory = field(default_factory=Trajectory)
+    messages: dict[str, int] = field(default_factory=dict)
+    """Messages received per topic (including those a newer one superseded before decoding)."""
+    superseded: dict[str, int] = field(default_factory=dict)
+    """Messages dropped unread because a newer one of the same topic arrived (latest wins)."""
+    malformed: dict[str, int] = field(default_factory=dict)
+    """Payloads that did not decode, or came on an unknown topic, per topic."""
+
+    @property
+    def last_seen(self) -> float | None:
+        """:attr:`last_seen_ns` in epoch seconds."""
+        return None if self.last_seen_ns is None else self.last_seen_ns / NS_PER_S
+
+    @property
+    def malformed_total(self) -> int:
+        return sum(self.malformed.values())
+
+
+def status_dict(array: msgs.DiagnosticArray) -> dict[str, dict[str, Any]]:
+    """``DiagnosticArray`` → ``{name: {"level", "message", "hardware_id", "values": {k: v}}}``."""
+    return {
+        s.name: {
+            "level": int(s.level),
+            "message": s.message,
+            "hardware_id": s.hardware_id,
+            "values": {kv.key: kv.value for kv in s.values},
+        }
+        for s in array.status
+    }
+
+
+class DroneRegistry:
+    """Latest state per drone. Mutated only on the asyncio loop thread (see the module doc)."""
+
+    def __init__(self, offline_after_s: float = OFFLINE_AFTER_S) -> None:
+        self._drones: dict[str, DroneState] = {}
+        self._listeners: tuple[Listener, ...] = ()
+        self._raw_listeners: tuple[RawListener, ...] = ()
+        self._offline_after_ns = round(offline_after_s * NS_PER_S)
+
+    # -- listeners ---------------------------------------------------------------------------
+    def add_listener(self, callback: Listener) -> Callable[[], None]:
+        """Call ``callback(drone_id, topic, msg)`` after every update; returns a remover."""
+        self._listeners = (*self._listeners, callback)
+
+        def remove() -> None:
+            self._listeners = tuple(c for c in self._listeners if c is not callback)
+
+        return remove
+
+    def add_raw_listener(self, callback: RawListener) -> Callable[[], None]:
+        """Call ``callback(drone_id, topic, recv_time_ns, raw_bytes)`` for every received
+        payload, on the Zenoh thread (must not block); returns a remover."""
+        self._raw_listeners = (*self._raw_listeners, callback)
+
+        def remove() -> None:
+            self._raw_listeners = tuple(c for c in self._raw_listeners if c is not callback)
+
+        return remove
+
+    def emit_raw(self, drone_id: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
+        """Hand a received payload to the raw listeners (any thread); their errors are logged."""
+        for callback in self._raw_listeners:
+            try:
+                callback(drone_id, topic, recv_time_ns, raw)
+            except Exception:
+                log.exception("raw listener failed on %s %s", drone_id, topic)
+
+    def _notify(self, drone_id: str, topic: str, msg: Any) -> None:
+        for callback in self._listeners:
+            try:
+                callback(drone_id, topic, msg)
+            except Exception:
+                log.exception("listener failed on %s %s", drone_id, topic)
+
+    # -- reads -------------------------------------------------------------------------------
+    def drone(self, drone_id: str) -> DroneState | None:
+        return self._drones.get(drone_id)
+
+    def snapshot(self) -> list[DroneState]:
+        """Every known drone, sorted by id."""
+        return [self._drones[k] for k in sorted(self._drones)]
+
+    # -- updates (loop thread) ---------------------------------------------------------------
+    def _touch(self, drone_id: str, recv_time_ns: int | None) -> tuple[DroneState, bool]:
+        state = self._drones.get(drone_id)
+        if state is None:
+            state = self._drones[drone_id] = DroneState(id=drone_id)
+        state.last_seen_ns = time.time_ns() if recv_time_ns is None else recv_time_ns
+        state.last_seen_monotonic_ns = time.monotonic_ns()
+        came_online = not state.online
+        state.online = True
+        return state, came_online
+
+    def set_alive(self, drone_id: str, alive: bool, recv_time_ns: int | None = None) -> None:
+        """Liveliness token declared (online) or undeclared (offline at once)."""
+        if alive:
+            _, came_online = self._touch(drone_id, recv_time_ns)
+            if came_online:
+                self._notify(drone_id, EVENT_ONLINE, None)
+            return
+        state = self._drones.get(drone_id)
+        if state is not None and state.online:
+            state.online = False
+            self._notify(drone_id, EVENT_OFFLINE, None)
+
+    def handle_message(
+        self, drone_id: str, topic: str, msg: Any, recv_time_ns: int, received: int = 1
+    ) -> None:
+        """A decoded message of ``topic``; ``received`` counts it and those it superseded.
+
+        Raises ``ValueError`` (nothing changed) if its content is unusable (a zero quaternion, a
+        cloud without float32 x, y, z): the caller counts it as malformed.
+        """
+        update = _derive(topic, msg)
+        state, came_online = self._touch(drone_id, recv_time_ns)
+        state.messages[topic] = state.messages.get(topic, 0) + received
+        if received > 1:
+            state.superseded[topic] = state.superseded.get(topic, 0) + received - 1
+        if came_online:
+            self._notify(drone_id, EVENT_ONLINE, None)
+        if isinstance(update, PoseSample):
+            if topic == TOPIC_TAM_POSE:
+                state.pose = update
+                state.trajectory.append(update.stamp_ns, update.T_odom_base[:3, 3])
+            else:
+                state.ro_trajectory.append(update.stamp_ns, update.T_odom_base[:3, 3])
+        elif isinstance(update, SweepSample):
+            state.sweep = update
+        elif isinstance(update, dict):
+            state.status = update
+        self._notify(drone_id, topic, msg)
+
+    def handle_malformed(self, drone_id: str, topic: str, recv_time_ns: int) -> None:
+        """A payload on ``topic`` that did not decode (or an unknown topic): counted."""
+        state, came_online = self._touch(drone_id, recv_time_ns)
+        state.malformed[topic] = state.malformed.get(topic, 0) + 1
+        state.messages[topic] = state.messages.get(topic, 0) + 1
+        if came_online:
+            self._notify(drone_id, EVENT_ONLINE, None)
+
+    def check_offline(self, now_monotonic_ns: int | None = None) -> list[str]:
+        """Mark drones silent for longer than the offline delay offline; returns their ids."""
+        now = time.monotonic_ns() if now_monotonic_ns is None else now_monotonic_ns
+        gone = [
+            s.id
+            for s in self._drones.values()
+            if s.online
+            and s.last_seen_monotonic_ns is not None
+            and now - s.last_seen_monotonic_ns > self._offline_after_ns
+        ]
+        for drone_id in gone:
+            self._drones[drone_id].online = False
+            self._notify(drone_id, EVENT_OFFLINE, None)
+        return gone
+
+
+def _derive(topic: str, msg: Any) -> PoseSample | SweepSample | dict[str, dict[str, Any]] | None:
+    """What ``msg`` changes in a drone's state (computed before anything is changed)."""
+    if topic in (TOPIC_TAM_POSE, TOPIC_FC_ODOMETRY):
+        T_odom_base = pose_matrix(msg.pose.pose)
+        if not np.isfinite(T_odom_base).all():
+            raise ValueError(f"{topic}: pose is not finite")
+        return PoseSample(msg.header.stamp.to_ns(), T_odom_base)
+    if topic == TOPIC_TAM_STATUS:
+        return status_dict(msg)
+    if topic == TOPIC_TAM_SWEEP:
+        return SweepSample(msg.header.stamp.to_ns(), xyz_from_pointcloud2(msg))
+    return None

@@ -1,0 +1,205 @@
+"""The live onboard agent: sensors → recorder + odometry → Zenoh, until stopped.
+
+Threads: the flight loop (this module's :meth:`LiveAgent.run`: reads the source, hands every
+message to the recorder, the monitor and the pipeline, publishes poses), one odometry worker
+(:mod:`agent.live.pipeline`), the recorder's writer, Zenoh's connector and a 1 Hz status timer.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from pathlib import Path
+from types import FrameType
+
+import psutil
+
+from agent.live.errors import LiveError
+from agent.live.monitor import SensorMonitor
+from agent.live.pipeline import LivePipeline, PoseEstimate
+from agent.live.publisher import ZenohPublisher
+from agent.live.recorder import DEFAULT_RECORD_DIR, OnboardRecorder
+from agent.live.sources import SensorSource, SimSource
+from agent.live.status import AgentCounters, SystemLoad, build_status
+from agent.odometry.config import TamConfig
+from agent.odometry.tracker import SweepResult
+from agent.sim.errors import SimError
+from shared import keys, msgs
+from shared.topics import TOPIC_FC_ODOMETRY
+
+logger = logging.getLogger(__name__)
+
+STATUS_PERIOD_S = 1.0
+BYTES_PER_MB = 1 << 20
+
+
+class LiveAgent:
+    """One drone's onboard agent. ``record_dir=None`` records nothing."""
+
+    def __init__(
+        self,
+        drone_id: str,
+        source: SensorSource,
+        connect: list[str] | None = None,
+        record_dir: Path | None = DEFAULT_RECORD_DIR,
+        config: TamConfig | None = None,
+    ) -> None:
+        try:
+            self.drone_id = keys.validate_drone_id(drone_id)
+        except keys.ZenohKeyError as exc:
+            raise LiveError(str(exc)) from None
+        self.source = source
+        self.config = config or TamConfig()
+        self.monitor = SensorMonitor()
+        self.publisher = ZenohPublisher(self.drone_id, connect)
+        self.pipeline = LivePipeline(
+            self.config,
+            source.zero_angle_rad,
+            on_pose=self._on_pose,
+            on_sweep=self._on_sweep,
+        )
+        self.recorder: OnboardRecorder | None = None
+        if record_dir is not None:
+            self.recorder = OnboardRecorder(
+                record_dir,
+                self.drone_id,
+                zero_angle_rad=source.zero_angle_rad,
+                calibration_source=source.calibration_source,
+                metadata={"agent": {"drone_id": self.drone_id, "config": self.config.to_yaml()}},
+            )
+        self.messages = 0
+        self.loop_errors = 0
+        self._stop = threading.Event()
+        self._process = psutil.Process()
+        self._process.cpu_percent(None)  # first call starts the measurement
+        self._status_thread = threading.Thread(target=self._status_loop, name="tam-status")
+
+    # -- callbacks ---------------------------------------------------------------------------
+
+    def _on_pose(self, pose: PoseEstimate) -> None:
+        self.publisher.publish_pose(pose)
+
+    def _on_sweep(self, result: SweepResult, stamp_ns: int) -> None:
+        self.publisher.publish_sweep(result, stamp_ns)
+
+    # -- status ------------------------------------------------------------------------------
+
+    def status(self) -> msgs.DiagnosticArray:
+        """The ``/tam/status`` message for now."""
+        recorder = self.recorder
+        counters = AgentCounters(
+            publish_errors=self.publisher.stats.errors,
+            record_errors=recorder.errors if recorder else 0,
+            record_dropped=recorder.dropped if recorder else 0,
+            recording=bool(recorder and recorder.recording),
+            odometry_dropped=self.pipeline.dropped_items + self.pipeline.sweeps_dropped,
+            odometry_queue_depth=self.pipeline.queue_depth,
+            sweeps=self.pipeline.sweeps_processed,
+        )
+        try:
+            load = SystemLoad(
+                self._process.cpu_percent(None), self._process.memory_info().rss / BYTES_PER_MB
+            )
+        except psutil.Error:
+            load = SystemLoad(float("nan"), float("nan"))
+        return build_status(
+            time.time_ns(),
+            self.drone_id,
+            self.monitor,
+            self.source.error_counts(),
+            self.pipeline.latest_health,
+            counters,
+            load,
+        )
+
+    def _status_loop(self) -> None:
+        while not self._stop.wait(STATUS_PERIOD_S):
+            try:
+                self.publisher.publish_status(self.status())
+            except Exception:
+                logger.exception("status failed")
+
+    # -- run / stop --------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return (any thread, or a signal handler)."""
+        self._stop.set()
+        self.source.close()
+
+    @property
+    def stopped(self) -> bool:
+        return self._stop.is_set()
+
+    def run(self) -> None:
+        """The flight loop: until :meth:`stop` or the source ends; shuts everything down."""
+        if self.recorder is not None:
+            self.recorder.start()
+        self.publisher.start()
+        self.pipeline.start()
+        self._status_thread.start()
+        logger.info("agent %s running", self.drone_id)
+        try:
+            for topic, msg in self.source:
+                if self._stop.is_set():
+                    break
+                self._handle(topic, msg)
+        finally:
+            self._shutdown()
+
+    def _handle(self, topic: str, msg: msgs.Message) -> None:
+        self.messages += 1
+        try:
+            if self.recorder is not None:
+                self.recorder.write(topic, msg)
+            self.monitor.observe(topic, msg)
+            self.pipeline.feed(topic, msg)
+            if topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
+                self.publisher.forward_fc(msg)
+        except Exception:  # a bad message must not end the flight
+            self.loop_errors += 1
+            if self.loop_errors == 1 or self.loop_errors % 100 == 0:
+                logger.exception("handling %s failed (%d errors)", topic, self.loop_errors)
+
+    def _shutdown(self) -> None:
+        self._stop.set()
+        self.source.close()
+        if self._status_thread.is_alive():
+            self._status_thread.join()
+        self.pipeline.stop()
+        self.publisher.close()
+        if self.recorder is not None:
+            self.recorder.close()
+        logger.info("agent %s stopped after %d messages", self.drone_id, self.messages)
+
+
+def run_agent_sim(
+    scenario: str,
+    seed: int,
+    drone_id: str,
+    zenoh_connect: list[str] | None,
+    record_dir: Path | None = DEFAULT_RECORD_DIR,
+    config: TamConfig | None = None,
+) -> int:
+    """``tam agent --sim``: the simulated drone, looping ``scenario``, until SIGINT/SIGTERM."""
+    try:
+        source = SimSource(scenario, seed, loop=True)
+        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config)
+    except (SimError, LiveError) as exc:
+        logger.error("%s", exc)
+        return 2
+
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
+        logger.info("signal %d: stopping", signum)
+        agent.stop()
+
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        agent.run()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if agent.recorder is not None:
+        logger.info("raw log: %s", agent.recorder.path)
+    return 0

@@ -1,0 +1,80 @@
+"""Sensor health measured on the drone: arrival rates per topic and the servo's real speed."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from shared import msgs
+from shared.timeutil import NS_PER_S
+from shared.topics import TOPIC_JOINT_STATES
+
+RATE_WINDOW_S = 2.0
+"""Rates are message counts over the last 2 s of wall clock (a stopped sensor reads 0 by 2 s)."""
+NOMINAL_SERVO_SPEED_RAD_S = math.pi
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class ServoSpeed:
+    speed_rad_s: float
+    deviation_pct: float
+
+
+class SensorMonitor:
+    """Thread-safe: :meth:`observe` from the flight loop, reads from the status thread."""
+
+    def __init__(self, window_s: float = RATE_WINDOW_S) -> None:
+        self._window_ns = round(window_s * NS_PER_S)
+        self._lock = threading.Lock()
+        self._arrivals: dict[str, deque[int]] = {}
+        self._encoder: deque[tuple[int, float]] = deque()  # (stamp ns, unwrapped angle rad)
+        self._last_raw_rad: float | None = None
+        self._unwrapped_rad = 0.0
+
+    def observe(self, topic: str, msg: msgs.Message, now_ns: int | None = None) -> None:
+        now = time.time_ns() if now_ns is None else now_ns
+        with self._lock:
+            arrivals = self._arrivals.setdefault(topic, deque())
+            arrivals.append(now)
+            self._trim(arrivals, now)
+            joints = msg if isinstance(msg, msgs.JointState) else None
+            if topic == TOPIC_JOINT_STATES and joints is not None and joints.position.size:
+                self._observe_encoder(joints.header.stamp.to_ns(), float(joints.position[0]))
+
+    def _observe_encoder(self, stamp_ns: int, raw_rad: float) -> None:
+        if self._last_raw_rad is not None:
+            step = (raw_rad - self._last_raw_rad + math.pi) % TWO_PI - math.pi
+            self._unwrapped_rad += step
+        self._last_raw_rad = raw_rad
+        self._encoder.append((stamp_ns, self._unwrapped_rad))
+        while self._encoder and self._encoder[0][0] < stamp_ns - self._window_ns:
+            self._encoder.popleft()
+
+    def _trim(self, arrivals: deque[int], now_ns: int) -> None:
+        while arrivals and arrivals[0] <= now_ns - self._window_ns:
+            arrivals.popleft()
+
+    def rate_hz(self, topic: str, now_ns: int | None = None) -> float:
+        now = time.time_ns() if now_ns is None else now_ns
+        with self._lock:
+            arrivals = self._arrivals.get(topic)
+            if not arrivals:
+                return 0.0
+            self._trim(arrivals, now)
+            return len(arrivals) * NS_PER_S / self._window_ns
+
+    def servo_speed(self) -> ServoSpeed | None:
+        """Mean speed over the window from encoder positions (None before two samples)."""
+        with self._lock:
+            if len(self._encoder) < 2:
+                return None
+            (t0, a0), (t1, a1) = self._encoder[0], self._encoder[-1]
+        if t1 <= t0:
+            return None
+        speed = abs(a1 - a0) * NS_PER_S / (t1 - t0)
+        deviation = 100.0 * (speed - NOMINAL_SERVO_SPEED_RAD_S) / NOMINAL_SERVO_SPEED_RAD_S
+        return ServoSpeed(speed, deviation)

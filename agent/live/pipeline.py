@@ -1,0 +1,238 @@
+"""Live registration + odometry + mapping: the same :class:`SweepAssembler` and
+:class:`LidarOdometry` as ``tam process``, fed message by message.
+
+:meth:`LivePipeline.feed` runs in the flight loop and never waits on odometry: each RO sample
+becomes a corrected pose at once (the latest correction applied to RO, as
+``LidarOdometry.corrected_poses`` does past the last sweep), while scans, encoder and RO samples
+go through one bounded queue to a single worker thread that assembles and matches sweeps.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.lidar.encoder import EncoderTrack
+from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
+from agent.live.cloud import SWEEP_VOXEL_M
+from agent.odometry.config import TamConfig
+from agent.odometry.motion_model import SweepCorrection
+from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
+from shared import conversions as conv
+from shared import msgs
+from shared.timeutil import NS_PER_S
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+
+FloatArray = npt.NDArray[np.float64]
+logger = logging.getLogger(__name__)
+
+WORK_QUEUE_SIZE = 4000
+"""Items (scans, encoder and RO samples, ~300/s) the worker may lag behind: ~13 s."""
+RO_KEEP_S = 10.0
+"""RO history kept by the worker before the oldest unprocessed sweep."""
+MAX_PENDING_SWEEPS = 3
+"""Sweeps waiting for RO beyond this are dropped (RO stopped)."""
+_POLL_S = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class PoseEstimate:
+    """Corrected ``T_odom_base`` at an RO stamp; twist in ``base_link`` as RO measured it."""
+
+    stamp_ns: int
+    T_odom_base: FloatArray
+    linear_velocity_base: FloatArray
+    angular_velocity_base: FloatArray
+
+
+PoseSink = Callable[[PoseEstimate], None]
+SweepSink = Callable[[SweepResult, int], None]
+"""Called with the result and the sweep's end (last beam) stamp, ns."""
+
+
+def _ignore_pose(_: PoseEstimate) -> None:
+    return None
+
+
+def _ignore_sweep(_: SweepResult, __: int) -> None:
+    return None
+
+
+@dataclass(frozen=True, slots=True)
+class _Encoder:
+    stamp_ns: int
+    raw_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class _Ro:
+    stamp_ns: int
+    T_odom_base: FloatArray
+
+
+_Item = Scan | _Encoder | _Ro | None
+
+
+class LivePipeline:
+    """Feeds odometry from live messages; poses to ``on_pose`` (caller's thread, every RO
+    sample), sweep results to ``on_sweep`` (worker thread, ~1 Hz)."""
+
+    def __init__(
+        self,
+        config: TamConfig,
+        zero_angle_rad: float,
+        *,
+        on_pose: PoseSink = _ignore_pose,
+        on_sweep: SweepSink = _ignore_sweep,
+        T_base_mount: FloatArray | None = None,
+        cloud_voxel_m: float = SWEEP_VOXEL_M,
+        queue_size: int = WORK_QUEUE_SIZE,
+    ) -> None:
+        self.config = config
+        self.on_pose = on_pose
+        self.on_sweep = on_sweep
+        self._encoder = EncoderTrack(zero_angle_rad)
+        self._odometry = LidarOdometry(
+            config, keep_all_corrections=False, cloud_voxel_m=cloud_voxel_m
+        )
+        self._assembler: SweepAssembler | None = None
+        if T_base_mount is not None:
+            self._assembler = SweepAssembler(self._encoder, T_base_mount, config.registration)
+        self._queue: queue.Queue[_Item] = queue.Queue(maxsize=queue_size)
+        self._pending: list[Sweep] = []
+        self._thread = threading.Thread(target=self._work, name="tam-odometry", daemon=True)
+        self._stopping = threading.Event()
+        self._lock = threading.Lock()
+        self._correction: SweepCorrection | None = None  # replaced whole: safe to read unlocked
+        self.latest_health: SweepHealth | None = None
+        self.sweeps_processed = 0
+        self.sweeps_dropped = 0
+        self.dropped_items = 0
+        self.scans_without_mount = 0
+        self.worker_errors = 0
+
+    # -- flight loop side --------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def feed(self, topic: str, msg: msgs.Message) -> None:
+        """One sensor message; unknown topics are ignored. Never blocks on the worker."""
+        if topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
+            stamp = msg.header.stamp.to_ns()
+            T_ro = conv.pose_matrix(msg.pose.pose)
+            self._enqueue(_Ro(stamp, T_ro))
+            self.on_pose(self.corrected(stamp, T_ro, msg.twist.twist))
+        elif topic == TOPIC_SCAN and isinstance(msg, msgs.LaserScan):
+            period_ns = msg.time_increment * NS_PER_S if msg.time_increment > 0 else None
+            ranges = np.asarray(msg.ranges, dtype=np.float64)
+            stamp = msg.header.stamp.to_ns()
+            self._enqueue(Scan(stamp, ranges, period_ns) if period_ns else Scan(stamp, ranges))
+        elif topic == TOPIC_JOINT_STATES and isinstance(msg, msgs.JointState):
+            if msg.position.size:
+                self._enqueue(_Encoder(msg.header.stamp.to_ns(), float(msg.position[0])))
+        elif topic == TOPIC_TF_STATIC and isinstance(msg, msgs.TFMessage):
+            for tf in msg.transforms:
+                if tf.child_frame_id == conv.FRAME_LASER_MOUNT and self._assembler is None:
+                    T_base_mount = conv.transform_matrix(tf.transform)
+                    with self._lock:
+                        self._assembler = SweepAssembler(
+                            self._encoder, T_base_mount, self.config.registration
+                        )
+
+    def corrected(
+        self, stamp_ns: int, T_odom_base_ro: FloatArray, twist: msgs.Twist
+    ) -> PoseEstimate:
+        """The latest correction applied to the RO pose at ``stamp_ns``."""
+        correction = self._correction
+        T = T_odom_base_ro
+        if correction is not None:
+            T = correction.corrections_at(stamp_ns)[0] @ T_odom_base_ro
+        lin, ang = twist.linear, twist.angular
+        return PoseEstimate(
+            stamp_ns, T, np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z])
+        )
+
+    def _enqueue(self, item: _Item) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped_items += 1
+            if self.dropped_items == 1 or self.dropped_items % 1000 == 0:
+                logger.warning("odometry queue full: %d samples dropped", self.dropped_items)
+
+    @property
+    def queue_depth(self) -> int:
+        return self._queue.qsize()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self._stopping.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+
+    # -- worker side -------------------------------------------------------------------------
+
+    def _drain(self) -> list[_Item]:
+        try:
+            items = [self._queue.get(timeout=_POLL_S)]
+        except queue.Empty:
+            return []
+        while True:
+            try:
+                items.append(self._queue.get_nowait())
+            except queue.Empty:
+                return items
+
+    def _work(self) -> None:
+        while not self._stopping.is_set():
+            items = self._drain()
+            if not items:
+                continue
+            try:
+                self._step(items)
+            except Exception:  # the flight goes on without this batch
+                self.worker_errors += 1
+                logger.exception("odometry step failed")
+
+    def _step(self, items: list[_Item]) -> None:
+        enc = [i for i in items if isinstance(i, _Encoder)]
+        ro = [i for i in items if isinstance(i, _Ro)]
+        scans = [i for i in items if isinstance(i, Scan)]
+        if enc:
+            self._encoder.append([e.stamp_ns for e in enc], [e.raw_rad for e in enc])
+        if ro:
+            self._odometry.ro.append(
+                [r.stamp_ns for r in ro], np.stack([r.T_odom_base for r in ro])
+            )
+        with self._lock:
+            assembler = self._assembler
+        if assembler is None:
+            self.scans_without_mount += len(scans)
+            return
+        for scan in scans:
+            self._pending.extend(assembler.add_scan(scan))
+        self._pending.extend(assembler.poll())
+        while self._pending and self._odometry.ready_for(self._pending[0]):
+            self._process(self._pending.pop(0))
+        if len(self._pending) > MAX_PENDING_SWEEPS:
+            self.sweeps_dropped += len(self._pending) - MAX_PENDING_SWEEPS
+            del self._pending[:-MAX_PENDING_SWEEPS]
+        if len(self._odometry.ro) > 2:
+            oldest = self._pending[0].t0_ns if self._pending else self._odometry.ro.last_ns
+            self._odometry.ro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
+
+    def _process(self, sweep: Sweep) -> None:
+        result = self._odometry.process(sweep)
+        self._correction = result.correction
+        self.latest_health = result.health
+        self.sweeps_processed += 1
+        try:
+            self.on_sweep(result, sweep.t1_ns)
+        except Exception:
+            logger.exception("sweep sink failed")

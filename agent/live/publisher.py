@@ -1,0 +1,203 @@
+"""Zenoh side of the live agent: a client session (retried forever), the liveliness token and
+the ``/tam/*`` publishers (DESIGN §5).
+
+Nothing here raises into the flight loop: a failed put is logged (rate-limited) and counted, and
+while the session is not (yet) open messages are counted as skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from dataclasses import dataclass, field
+
+import zenoh
+
+from agent.live.cloud import downsample_sweep, pointcloud2_msg
+from agent.live.pipeline import PoseEstimate
+from agent.odometry.tracker import SweepResult
+from shared import conversions as conv
+from shared import keys, msgs
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
+from shared.zenoh_config import client_config
+
+logger = logging.getLogger(__name__)
+
+POSE_PERIOD_NS = 20_000_000
+"""``/tam/pose`` at 50 Hz (every other 100 Hz RO sample)."""
+FC_FORWARD_PERIOD_NS = 100_000_000
+"""``/fc/odometry`` forwarded at 10 Hz (the RO trajectory toggle)."""
+DECIMATION_TOLERANCE_NS = 5_000_000
+"""Half an RO period: a sample this early still counts as due."""
+CONNECT_ATTEMPT_MS = 1000
+"""Each open attempt gives up after this; attempts repeat until :meth:`close`."""
+PUBLISHED_TOPICS = (TOPIC_TAM_POSE, TOPIC_TAM_SWEEP, TOPIC_TAM_STATUS, TOPIC_FC_ODOMETRY)
+
+
+@dataclass
+class TopicCounters:
+    messages: int = 0
+    bytes: int = 0
+    errors: int = 0
+    skipped: int = 0
+
+
+@dataclass
+class PublisherStats:
+    topics: dict[str, TopicCounters] = field(
+        default_factory=lambda: {t: TopicCounters() for t in PUBLISHED_TOPICS}
+    )
+    connect_attempts: int = 0
+
+    @property
+    def errors(self) -> int:
+        return sum(c.errors for c in self.topics.values())
+
+
+def _attempt_config(connect: list[str] | None) -> zenoh.Config:
+    """The shared client config, but each open gives up after a second so we can retry (and
+    stop) ourselves; once open, the session reconnects to its router on its own."""
+    cfg = json.loads(client_config(connect))
+    cfg["connect"]["timeout_ms"] = CONNECT_ATTEMPT_MS
+    cfg["connect"]["exit_on_failure"] = True
+    return zenoh.Config.from_json5(json.dumps(cfg))
+
+
+class ZenohPublisher:
+    """Publishes one drone's live topics; :meth:`start` returns at once (connects in a thread)."""
+
+    def __init__(self, drone_id: str, connect: list[str] | None = None) -> None:
+        self.drone_id = keys.validate_drone_id(drone_id)
+        self.connect = connect
+        self.stats = PublisherStats()
+        self._lock = threading.Lock()
+        self._session: zenoh.Session | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._token: zenoh.LivelinessToken | None = None
+        self._closed = threading.Event()
+        self._connected = threading.Event()
+        self._thread = threading.Thread(target=self._connect_loop, name="tam-zenoh", daemon=True)
+        self._last_pose_ns: int | None = None
+        self._last_fc_ns: int | None = None
+
+    @property
+    def session(self) -> zenoh.Session | None:
+        """The open session (None until connected)."""
+        return self._session
+
+    @property
+    def connected(self) -> bool:
+        return self._connected.is_set()
+
+    def wait_connected(self, timeout_s: float) -> bool:
+        return self._connected.wait(timeout_s)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _connect_loop(self) -> None:
+        while not self._closed.is_set():
+            self.stats.connect_attempts += 1
+            try:
+                session = zenoh.open(_attempt_config(self.connect))
+            except zenoh.ZError as exc:
+                if self.stats.connect_attempts == 1:
+                    logger.info("waiting for a Zenoh router at %s (%s)", self.connect, exc)
+                self._closed.wait(0.1)
+                continue
+            try:
+                with self._lock:
+                    if self._closed.is_set():
+                        session.close()
+                        return
+                    self._publishers = {
+                        t: session.declare_publisher(keys.topic_key(self.drone_id, t))
+                        for t in PUBLISHED_TOPICS
+                    }
+                    self._token = session.liveliness().declare_token(
+                        keys.liveliness_key(self.drone_id)
+                    )
+                    self._session = session
+            except zenoh.ZError:
+                logger.exception("declaring publishers failed")
+                session.close()
+                continue
+            logger.info("Zenoh session open (%s)", self.connect)
+            self._connected.set()
+            return
+
+    def put(self, topic: str, msg: msgs.Message) -> bool:
+        """Encode and publish on ``tam/<id><topic>``; False (counted) if it did not go out."""
+        counters = self.stats.topics.setdefault(topic, TopicCounters())
+        publisher = self._publishers.get(topic)
+        if publisher is None or self._closed.is_set():
+            counters.skipped += 1
+            return False
+        try:
+            data = msgs.encode(msg)
+            publisher.put(data)
+        except (zenoh.ZError, msgs.MessageError) as exc:
+            counters.errors += 1
+            if counters.errors == 1 or counters.errors % 100 == 0:
+                logger.warning("publishing %s failed (%d errors): %s", topic, counters.errors, exc)
+            return False
+        counters.messages += 1
+        counters.bytes += len(data)
+        return True
+
+    def publish_pose(self, pose: PoseEstimate) -> None:
+        """``/tam/pose`` decimated to 50 Hz."""
+        if not self._due(pose.stamp_ns, self._last_pose_ns, POSE_PERIOD_NS):
+            return
+        self._last_pose_ns = pose.stamp_ns
+        msg = conv.odometry_msg(
+            pose.stamp_ns, pose.T_odom_base, pose.linear_velocity_base, pose.angular_velocity_base
+        )
+        self.put(TOPIC_TAM_POSE, msg)
+
+    def forward_fc(self, msg: msgs.Odometry) -> None:
+        """``/fc/odometry`` (RO) decimated to 10 Hz."""
+        stamp = msg.header.stamp.to_ns()
+        if not self._due(stamp, self._last_fc_ns, FC_FORWARD_PERIOD_NS):
+            return
+        self._last_fc_ns = stamp
+        self.put(TOPIC_FC_ODOMETRY, msg)
+
+    def publish_sweep(self, result: SweepResult, stamp_ns: int) -> None:
+        """``/tam/sweep``: the corrected sweep, voxel-downsampled, in ``odom``."""
+        try:
+            cloud = pointcloud2_msg(stamp_ns, downsample_sweep(result.cloud_odom))
+        except Exception:
+            self.stats.topics[TOPIC_TAM_SWEEP].errors += 1
+            logger.exception("sweep cloud failed")
+            return
+        self.put(TOPIC_TAM_SWEEP, cloud)
+
+    def publish_status(self, status: msgs.DiagnosticArray) -> None:
+        self.put(TOPIC_TAM_STATUS, status)
+
+    @staticmethod
+    def _due(stamp_ns: int, last_ns: int | None, period_ns: int) -> bool:
+        return last_ns is None or stamp_ns - last_ns >= period_ns - DECIMATION_TOLERANCE_NS
+
+    def bytes_per_s(self, elapsed_s: float) -> dict[str, float]:
+        return {t: c.bytes / elapsed_s for t, c in self.stats.topics.items()} if elapsed_s else {}
+
+    def close(self) -> None:
+        """Undeclare the token and close the session (the token disappears); idempotent."""
+        self._closed.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0 * CONNECT_ATTEMPT_MS / 1000.0)
+        with self._lock:
+            session, self._session = self._session, None
+            token, self._token = self._token, None
+            self._publishers = {}
+        try:
+            if token is not None:
+                token.undeclare()
+            if session is not None:
+                session.close()
+        except zenoh.ZError as exc:
+            logger.warning("closing the Zenoh session: %s", exc)
+        self._connected.clear()

@@ -1,0 +1,126 @@
+"""Onboard raw recorder: every sensor message into one raw MCAP log per run (DESIGN §4).
+
+Writing happens in its own thread behind a bounded queue, so a slow or failing disk costs
+recorded messages (counted and logged), never the flight loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+
+from agent.rawlog import RawLogError, RawLogWriter
+from shared import msgs
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_RECORD_DIR = Path("~/.local/share/tam/agent")
+RECORD_QUEUE_SIZE = 4000
+"""Messages (~2400/s in the simulator) waiting for the disk before new ones are dropped."""
+_POLL_S = 0.2
+
+
+def log_file_name(drone_id: str, start_ns: int) -> str:
+    """``<drone>-YYYYmmddTHHMMSS.mmmZ.mcap`` from the run's start time (UTC)."""
+    seconds, ns = divmod(start_ns, 1_000_000_000)
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(seconds))
+    return f"{drone_id}-{stamp}.{ns // 1_000_000:03d}Z.mcap"
+
+
+class OnboardRecorder:
+    """Records ``(topic, message)`` pairs; :meth:`write` never blocks and never raises."""
+
+    def __init__(
+        self,
+        record_dir: Path,
+        drone_id: str,
+        *,
+        zero_angle_rad: float,
+        calibration_source: str,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        start_ns: int | None = None,
+        queue_size: int = RECORD_QUEUE_SIZE,
+    ) -> None:
+        start = time.time_ns() if start_ns is None else start_ns
+        self.path = record_dir.expanduser() / log_file_name(drone_id, start)
+        self.written = 0
+        self.dropped = 0
+        self.errors = 0
+        self._queue: queue.Queue[tuple[str, msgs.Message, int] | None] = queue.Queue(queue_size)
+        self._writer: RawLogWriter | None = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = RawLogWriter(self.path, metadata=metadata)
+            self._writer.add_calibration(zero_angle_rad, calibration_source)
+        except (OSError, RawLogError) as exc:
+            self.errors += 1
+            logger.error("onboard recording disabled: %s", exc)
+            self._writer = None
+        self._thread = threading.Thread(target=self._run, name="tam-recorder", daemon=True)
+        self._stop = threading.Event()
+
+    @property
+    def recording(self) -> bool:
+        return self._writer is not None
+
+    def start(self) -> None:
+        if self._writer is not None:
+            self._thread.start()
+
+    def write(self, topic: str, msg: msgs.Message) -> None:
+        """Queue ``msg``; its log time is its header stamp, or now for headerless messages."""
+        if self._writer is None:
+            return
+        header = getattr(msg, "header", None)
+        log_ns = header.stamp.to_ns() if isinstance(header, msgs.Header) else time.time_ns()
+        try:
+            self._queue.put_nowait((topic, msg, log_ns))
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped == 1 or self.dropped % 1000 == 0:
+                logger.warning("recorder behind: %d messages dropped", self.dropped)
+
+    def _run(self) -> None:
+        while True:
+            try:
+                item = self._queue.get(timeout=_POLL_S)
+            except queue.Empty:
+                if self._stop.is_set():
+                    return
+                continue
+            if item is None:
+                return
+            self._write_one(*item)
+
+    def _write_one(self, topic: str, msg: msgs.Message, log_ns: int) -> None:
+        assert self._writer is not None
+        try:
+            self._writer.write(topic, msg, log_time_ns=log_ns)
+            self.written += 1
+        except (RawLogError, OSError, ValueError) as exc:
+            self.errors += 1
+            if self.errors == 1 or self.errors % 100 == 0:
+                logger.warning("recording %s failed (%d errors): %s", topic, self.errors, exc)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Write what is queued, then the MCAP summary; idempotent."""
+        if self._writer is None:
+            return
+        self._stop.set()
+        if self._thread.is_alive():
+            try:
+                self._queue.put(None, timeout=timeout_s)
+            except queue.Full:
+                logger.warning("recorder queue stuck at shutdown")
+            self._thread.join(timeout_s)
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+        except (RawLogError, OSError) as exc:
+            self.errors += 1
+            logger.error("closing %s: %s", self.path, exc)
+        logger.info("recorded %d messages to %s", self.written, self.path)

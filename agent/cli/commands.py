@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from shared.errors import TamError
 
@@ -94,3 +95,68 @@ def process(args: argparse.Namespace) -> int:
         f"{result.real_time_factor:.1f}x real time"
     )
     return 0
+
+
+def server(args: argparse.Namespace) -> int:
+    from server.cli import run_server
+
+    return run_server(
+        host=args.host,
+        port=args.port,
+        dev=args.dev,
+        zenoh_listen=args.zenoh_listen,
+        zenoh_connect=args.zenoh_connect,
+        data_dir=Path(args.data_dir) if args.data_dir else None,
+        extensions=_server_extensions(),
+    )
+
+
+def _server_extensions() -> list[Any]:
+    from server.viz import viz_extension
+
+    return [viz_extension]
+
+
+def agent(args: argparse.Namespace) -> int:
+    if not args.sim:
+        raise UsageError("real sensor drivers are not available yet (issue #5): use --sim")
+    from agent.live.agent import run_agent_sim
+
+    return run_agent_sim(
+        scenario=args.scenario,
+        seed=args.seed,
+        drone_id=args.drone_id,
+        zenoh_connect=args.zenoh_connect,
+        record_dir=Path(args.record_dir) if args.record_dir else None,
+    )
+
+
+def demo(args: argparse.Namespace) -> int:
+    """Server (dev, embedded Zenoh router on loopback) in this process, the simulated agent
+    ``d1`` as a child process connected to it; Ctrl-C stops both."""
+    import subprocess
+
+    from server.cli import run_server
+    from shared.zenoh_config import DEFAULT_ENDPOINT
+
+    endpoint = args.zenoh or DEFAULT_ENDPOINT
+    child = subprocess.Popen(
+        [sys.executable, "-m", "agent.cli", "agent", "--sim", "--drone-id", "d1",
+         "--scenario", args.scenario, "--zenoh-connect", endpoint],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        return run_server(
+            host="127.0.0.1",
+            port=args.port,
+            dev=True,
+            zenoh_listen=[endpoint],
+            extensions=_server_extensions(),
+        )
+    finally:
+        child.terminate()
+        try:
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            child.kill()

@@ -36,8 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("demo", help="simulated drone + agent + server on this machine")
-    p.add_argument("--port", type=int, default=8000)
-    p.set_defaults(handler=_not_available(4))
+    p.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
+    p.add_argument("--scenario", default="orbit", help="simulated flight, looped")
+    p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (tcp/127.0.0.1:7447)")
+    p.set_defaults(handler=commands.demo)
 
     p = sub.add_parser("sim", help="write a simulated raw log with ground truth")
     p.add_argument("--duration", type=float, required=True, help="seconds of flight to simulate")
@@ -52,16 +54,40 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("agent", help="run the onboard agent")
     p.add_argument("--sim", action="store_true", help="use the built-in simulator as sensors")
-    p.add_argument("--lidar", metavar="DEV")
-    p.add_argument("--motor", metavar="DEV")
-    p.add_argument("--fc", metavar="SRC")
-    p.add_argument("--camera", metavar="SRC")
-    p.set_defaults(handler=_not_available(4))
+    p.add_argument("--lidar", metavar="DEV", help="Hokuyo serial device (issue #5)")
+    p.add_argument("--motor", metavar="DEV", help="Dynamixel serial device (issue #5)")
+    p.add_argument("--fc", metavar="SRC", help="flight controller source (issue #5)")
+    p.add_argument("--camera", metavar="SRC", help="camera source (issue #8)")
+    p.add_argument("--scenario", default="orbit", help="with --sim: the flight, looped")
+    p.add_argument("--seed", type=int, default=0, help="with --sim: random seed")
+    p.add_argument("--drone-id", default="d1", help="drone id in Zenoh keys (default d1)")
+    p.add_argument(
+        "--zenoh-connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="router to connect to (default tcp/127.0.0.1:7447; repeatable)",
+    )
+    p.add_argument("--record-dir", help="onboard raw log folder (~/.local/share/tam/agent)")
+    p.set_defaults(handler=commands.agent)
 
     p = sub.add_parser("server", help="run the ground station server")
-    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000)
-    p.set_defaults(handler=_not_available(4))
+    p.add_argument("--dev", action="store_true", help="development: generated secrets")
+    p.add_argument(
+        "--zenoh-listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh router endpoint (default tcp/127.0.0.1:7447; repeatable)",
+    )
+    p.add_argument(
+        "--zenoh-connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="another router to connect to (repeatable)",
+    )
+    p.add_argument("--data-dir", help="flight data folder (~/.local/share/tam)")
+    p.set_defaults(handler=commands.server)
 
     p = sub.add_parser("process", help="offline registration + odometry over a raw log")
     p.add_argument("raw", nargs="?", help="raw log (.mcap)")

@@ -7,6 +7,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, status
 
 from server.deps import RegistryDep, ViewerDep
+from server.state import DroneRegistry, DroneState
 from server.views import drone_json
 from shared.keys import ZenohKeyError, validate_drone_id
 
@@ -18,12 +19,28 @@ async def list_drones(registry: RegistryDep, _: ViewerDep) -> list[dict[str, Any
     return [drone_json(s) for s in registry.snapshot()]
 
 
-@router.get("/{drone_id}")
-async def get_drone(drone_id: str, registry: RegistryDep, _: ViewerDep) -> dict[str, Any]:
+def get_drone_state(drone_id: str, registry: DroneRegistry) -> DroneState:
+    """The drone ``drone_id``; 404 for unknown ids and anything that is not a plain id."""
     try:
         state = registry.drone(validate_drone_id(drone_id))
     except ZenohKeyError:
         state = None
     if state is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such drone")
-    return drone_json(state)
+    return state
+
+
+@router.get("/{drone_id}")
+async def get_drone(drone_id: str, registry: RegistryDep, _: ViewerDep) -> dict[str, Any]:
+    return drone_json(get_drone_state(drone_id, registry))
+
+
+@router.get("/{drone_id}/counters")
+async def get_counters(drone_id: str, registry: RegistryDep, _: ViewerDep) -> dict[str, Any]:
+    """Messages received, superseded (latest wins) and malformed, per topic."""
+    state = get_drone_state(drone_id, registry)
+    return {
+        "messages": state.messages,
+        "superseded": state.superseded,
+        "malformed": state.malformed,
+    }

@@ -31,6 +31,7 @@ class SensorMonitor:
         self._window_ns = round(window_s * NS_PER_S)
         self._lock = threading.Lock()
         self._arrivals: dict[str, deque[int]] = {}
+        self._first_ns: dict[str, int] = {}
         self._encoder: deque[tuple[int, float]] = deque()  # (stamp ns, unwrapped angle rad)
         self._last_raw_rad: float | None = None
         self._unwrapped_rad = 0.0
@@ -39,6 +40,7 @@ class SensorMonitor:
         now = time.time_ns() if now_ns is None else now_ns
         with self._lock:
             arrivals = self._arrivals.setdefault(topic, deque())
+            self._first_ns.setdefault(topic, now)
             arrivals.append(now)
             self._trim(arrivals, now)
             joints = msg if isinstance(msg, msgs.JointState) else None
@@ -65,7 +67,11 @@ class SensorMonitor:
             if not arrivals:
                 return 0.0
             self._trim(arrivals, now)
-            return len(arrivals) * NS_PER_S / self._window_ns
+            running_ns = now - self._first_ns[topic]
+            if running_ns >= self._window_ns:
+                return len(arrivals) * NS_PER_S / self._window_ns
+            # Started less than a window ago: the rate over the time it has been running.
+            return (len(arrivals) - 1) * NS_PER_S / running_ns if running_ns > 0 else 0.0
 
     def servo_speed(self) -> ServoSpeed | None:
         """Mean speed over the window from encoder positions (None before two samples)."""

@@ -1,0 +1,44 @@
+"""The simulator as a real-time source, and the streamed cloud encoding."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from agent.live.cloud import MAX_SWEEP_POINTS, downsample_sweep, pointcloud2_msg, pointcloud2_xyz
+from agent.live.sources import SCAN_READOUT_NS, SimSource
+from shared import msgs
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_SCAN, TOPIC_TF_STATIC
+
+LATE_TOLERANCE_NS = 50_000_000
+"""A sample may reach the agent up to 50 ms after its time on a busy test machine."""
+
+
+def test_samples_are_released_on_the_wall_clock_scans_after_their_last_beam() -> None:
+    source = SimSource("orbit", seed=0, start_ns=time.time_ns() + 200_000_000)
+    seen: list[tuple[str, int, int]] = []  # topic, stamp, wall-clock ns at release
+    started = time.monotonic()
+    for topic, msg in source:
+        if topic != TOPIC_TF_STATIC:
+            seen.append((topic, msg.header.stamp.to_ns(), time.time_ns()))  # type: ignore[attr-defined]
+        if time.monotonic() - started > 1.5:
+            source.close()
+    scans = [(s, t) for topic, s, t in seen if topic == TOPIC_SCAN]
+    assert len(scans) >= 40
+    assert all(t >= s + SCAN_READOUT_NS for s, t in scans)
+    late = [t - (s + SCAN_READOUT_NS if topic == TOPIC_SCAN else s) for topic, s, t in seen]
+    assert np.percentile(late, 95) < LATE_TOLERANCE_NS
+    ro = [s for topic, s, _ in seen if topic == TOPIC_FC_ODOMETRY]
+    assert np.median(np.diff(ro)) == 10_000_000
+
+
+def test_cloud_round_trip_and_budget() -> None:
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-30.0, 30.0, (200_000, 3))
+    small = downsample_sweep(points)
+    assert 1000 < len(small) <= MAX_SWEEP_POINTS
+    data = msgs.encode(pointcloud2_msg(123, small))
+    assert len(data) < MAX_SWEEP_POINTS * 12 + 1024
+    back = pointcloud2_xyz(msgs.decode("sensor_msgs/msg/PointCloud2", data))
+    np.testing.assert_allclose(back, small.astype(np.float32))

@@ -1,0 +1,109 @@
+"""Benchmark: the live agent as its own process, received by a router (this process) on loopback.
+
+Latency of every ``/tam/pose`` from its stamp (the RO sample's time; the correction applied is
+the latest from sweeps whose beams were measured up to ~1 s earlier) to its receipt, of every
+``/tam/sweep`` from its last beam's time to receipt, and bytes/s per topic (DESIGN §6: p95 ≤
+150 ms, total ≤ 250 kB/s per drone).
+
+Run: ``python bench/live.py [--duration S] [--scenario NAME] [--warmup S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from shared import keys, msgs
+from shared.topics import TOPIC_TYPES
+from shared.zenoh_config import router_config
+
+_AGENT = """
+import sys
+from pathlib import Path
+from agent.live import run_agent_sim
+sys.exit(run_agent_sim(sys.argv[1], 7, "bench", [sys.argv[2]], Path(sys.argv[3])))
+"""
+BUDGET_BYTES_PER_S = 250_000
+LATENCY_P95_TARGET_MS = 150.0
+
+
+def _free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+class _Collector:
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.measuring = False
+        self.samples: dict[str, list[tuple[int, bytes]]] = {}
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        received_ns = time.time_ns()
+        if not self.measuring:
+            return
+        _, topic = keys.parse_topic_key(str(sample.key_expr))
+        with self.lock:
+            self.samples.setdefault(topic, []).append((received_ns, sample.payload.to_bytes()))
+
+
+def _latencies_ms(topic: str, rows: list[tuple[int, bytes]]) -> np.ndarray:
+    stamps = np.array([msgs.decode(TOPIC_TYPES[topic], data).header.stamp.to_ns()  # type: ignore[attr-defined]
+                       for _, data in rows])  # fmt: skip
+    return (np.array([t for t, _ in rows]) - stamps) / 1e6
+
+
+def main(duration_s: float, scenario: str, warmup_s: float) -> None:
+    endpoint = _free_endpoint()
+    router = zenoh.open(zenoh.Config.from_json5(router_config([endpoint])))
+    collector = _Collector()
+    subscriber = router.declare_subscriber("tam/**", collector)
+    with tempfile.TemporaryDirectory() as record_dir:
+        agent = subprocess.Popen([sys.executable, "-c", _AGENT, scenario, endpoint, record_dir])
+        try:
+            time.sleep(warmup_s)  # benchmark phases, not synchronisation
+            collector.measuring = True
+            started = time.monotonic()
+            time.sleep(duration_s)
+            collector.measuring = False
+            elapsed_s = time.monotonic() - started
+        finally:
+            agent.send_signal(signal.SIGINT)
+            agent.wait(timeout=15.0)
+    subscriber.undeclare()
+    router.close()
+    print(f"live agent ({scenario}) → router on loopback, {elapsed_s:.1f} s measured")
+    print(f"{'topic':16s} {'msgs':>6s} {'Hz':>6s} {'kB/s':>8s} {'lat p50 ms':>11s} {'p95 ms':>8s}")
+    total = 0.0
+    for topic, rows in sorted(collector.samples.items()):
+        rate_bytes = sum(len(d) for _, d in rows) / elapsed_s
+        total += rate_bytes
+        lat = _latencies_ms(topic, rows) if topic != "/tam/status" else np.array([np.nan])
+        p50, p95 = np.percentile(lat, [50, 95])
+        print(f"{topic:16s} {len(rows):6d} {len(rows) / elapsed_s:6.1f} {rate_bytes / 1e3:8.1f} "
+              f"{p50:11.1f} {p95:8.1f}")  # fmt: skip
+    pose = collector.samples.get("/tam/pose", [])
+    p95_pose = float(np.percentile(_latencies_ms("/tam/pose", pose), 95)) if pose else np.nan
+    print(f"{'total':16s} {'':6s} {'':6s} {total / 1e3:8.1f}")
+    target_kb = BUDGET_BYTES_PER_S / 1e3
+    print(f"pose latency p95 {p95_pose:.1f} ms (target ≤ {LATENCY_P95_TARGET_MS:.0f}); "
+          f"bandwidth {total / 1e3:.1f} kB/s (target ≤ {target_kb:.0f})")  # fmt: skip
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--warmup", type=float, default=3.0)
+    parser.add_argument("--scenario", default="orbit")
+    args = parser.parse_args()
+    main(args.duration, args.scenario, args.warmup)

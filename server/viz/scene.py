@@ -1,0 +1,252 @@
+"""The viser 3D scene of the live drones, driven by registry messages.
+
+``LiveScene.on_message(drone_id, topic, msg)`` is a registry listener: it only records the
+latest pose (cheap, any rate); ``flush()`` — called at ``POSE_RATE_HZ`` by the extension —
+moves the body frames and redraws trajectories; sweeps and the map are drawn on arrival.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import rich
+import viser
+
+from server.clouds import CloudFormatError, xyz_from_pointcloud2
+from server.viz.cloud import VoxelMap, height_colours
+from server.viz.trace import Trace
+from shared import msgs
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_SWEEP
+
+log = logging.getLogger(__name__)
+
+POSE_RATE_HZ = 10.0
+"""Body frames move at most this often (poses arrive at ≥ 20 Hz)."""
+TRACE_RATE_HZ = 2.0
+"""Trajectories are redrawn at most this often (each redraw resends the whole line)."""
+FREE_CAMERA = "free"
+
+BODY_SIZE_M = (0.30, 0.30, 0.10)
+ARM_REACH_M = 0.35
+"""Centre to rotor distance of the drone model (m)."""
+ROTOR_SIZE_M = (0.16, 0.16, 0.02)
+ROTOR_LIFT_M = np.array([0.0, 0.0, 0.04])
+"""Rotors sit this far above the arm tips (m, base_link)."""
+SWEEP_POINT_SIZE_M = 0.08
+MAP_POINT_SIZE_M = 0.04
+GRID_SIZE_M = 60.0
+FOLLOW_OFFSET_M = (-6.0, -6.0, 4.0)
+INITIAL_CAMERA_POSITION_M = (-14.0, -14.0, 11.0)
+INITIAL_LOOK_AT_M = (0.0, 0.0, 1.0)
+"""Camera offset from the followed drone when follow mode starts (m, odom)."""
+
+TAM_COLOUR = (30, 160, 255)
+RO_COLOUR = (255, 140, 0)
+MAP_COLOUR = (150, 150, 150)
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Silence viser's start/stop banners: it prints them through rich's console even when not
+    verbose, from its own thread at stop, so the console is muted rather than captured."""
+    console = rich.get_console()
+    was_quiet = console.quiet
+    console.quiet = True
+    try:
+        yield
+    finally:
+        console.quiet = was_quiet
+
+
+@dataclass
+class _DroneView:
+    body: viser.FrameHandle
+    tam_trace: Trace = field(default_factory=Trace)
+    ro_trace: Trace = field(default_factory=Trace)
+    drawn_versions: tuple[int, int] = (-1, -1)
+    pending_pose: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
+    position_odom: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    map: VoxelMap = field(default_factory=VoxelMap)
+
+
+def _pose_of(odom: msgs.Odometry) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(position xyz, orientation wxyz) of an Odometry message."""
+    p = odom.pose.pose.position
+    q = odom.pose.pose.orientation
+    return np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z])
+
+
+class LiveScene:
+    """One viser server (loopback, quiet) showing every drone the registry reports."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+        with _quiet():
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self._drones: dict[str, _DroneView] = {}
+        self._last_trace_draw = 0.0
+        self.server.initial_camera.position = INITIAL_CAMERA_POSITION_M
+        self.server.initial_camera.look_at = INITIAL_LOOK_AT_M
+        scene = self.server.scene
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/odom_grid",
+            width=GRID_SIZE_M,
+            height=GRID_SIZE_M,
+            plane="xy",
+            cell_size=1.0,
+            section_size=5.0,
+        )
+        scene.add_frame("/odom", axes_length=1.0, axes_radius=0.03)
+        gui = self.server.gui
+        self.camera_mode = gui.add_dropdown("Camera", (FREE_CAMERA,), initial_value=FREE_CAMERA)
+        self.show_ro = gui.add_checkbox("RO trajectory (flight controller)", False)
+        self.show_sweep = gui.add_checkbox("Latest sweep", True)
+        self.show_map = gui.add_checkbox("Accumulated map", True)
+        self.show_ro.on_update(lambda _: self._set_visible("ro_path", self.show_ro.value))
+        self.show_sweep.on_update(lambda _: self._set_visible("sweep", self.show_sweep.value))
+        self.show_map.on_update(lambda _: self._set_visible("map", self.show_map.value))
+        self._handles: dict[str, viser.SceneNodeHandle] = {}
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def drone_ids(self) -> list[str]:
+        return sorted(self._drones)
+
+    def stop(self) -> None:
+        with _quiet():
+            self.server.stop()
+
+    # --- registry listener -------------------------------------------------------------
+    def on_message(self, drone_id: str, topic: str, msg: object) -> None:
+        """Registry listener; never raises (a bad message must not hurt the others)."""
+        try:
+            if topic == TOPIC_TAM_POSE and isinstance(msg, msgs.Odometry):
+                view = self._view(drone_id)
+                view.pending_pose = _pose_of(msg)
+                view.tam_trace.append(view.pending_pose[0])
+            elif topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
+                self._view(drone_id).ro_trace.append(_pose_of(msg)[0])
+            elif topic == TOPIC_TAM_SWEEP and isinstance(msg, msgs.PointCloud2):
+                self._draw_sweep(drone_id, xyz_from_pointcloud2(msg))
+        except CloudFormatError as exc:
+            log.warning("drone %s: unreadable sweep: %s", drone_id, exc)
+        except Exception:
+            log.exception("drone %s: 3D view update for %s failed", drone_id, topic)
+
+    # --- drawing -----------------------------------------------------------------------
+    def flush(self) -> None:
+        """Apply the latest pose of every drone; redraw trajectories at ``TRACE_RATE_HZ``."""
+        now = time.monotonic()
+        redraw_traces = now - self._last_trace_draw >= 1.0 / TRACE_RATE_HZ
+        if redraw_traces:
+            self._last_trace_draw = now
+        for drone_id, view in self._drones.items():
+            if view.pending_pose is not None:
+                position, wxyz = view.pending_pose
+                view.pending_pose = None
+                view.body.position = position
+                view.body.wxyz = wxyz
+                view.position_odom = position
+            if redraw_traces:
+                self._draw_traces(drone_id, view)
+        self._follow()
+
+    def _view(self, drone_id: str) -> _DroneView:
+        view = self._drones.get(drone_id)
+        if view is None:
+            view = _DroneView(body=self._add_drone_model(drone_id))
+            self._drones[drone_id] = view
+            self.camera_mode.options = (FREE_CAMERA, *self.drone_ids)
+        return view
+
+    def _add_drone_model(self, drone_id: str) -> viser.FrameHandle:
+        scene = self.server.scene
+        body = scene.add_frame(f"/{drone_id}/body", axes_length=0.3, axes_radius=0.015)
+        scene.add_box(f"/{drone_id}/body/hull", color=(60, 60, 70), dimensions=BODY_SIZE_M)
+        diag = ARM_REACH_M / np.sqrt(2.0)
+        tips = np.array([[diag, diag, 0], [diag, -diag, 0], [-diag, -diag, 0], [-diag, diag, 0]])
+        arms = np.stack([np.zeros_like(tips), tips], axis=1)
+        scene.add_line_segments(
+            f"/{drone_id}/body/arms", arms.astype(np.float32), colors=(40, 40, 40), thickness=0.03
+        )
+        for i, tip in enumerate(tips):
+            colour = (220, 40, 40) if tip[0] > 0 else (40, 40, 40)  # red rotors at the front
+            scene.add_box(
+                f"/{drone_id}/body/rotor{i}",
+                color=colour,
+                dimensions=ROTOR_SIZE_M,
+                position=tip + ROTOR_LIFT_M,
+            )
+        scene.add_label(f"/{drone_id}/body/label", drone_id, position=(0.0, 0.0, 0.3))
+        return body
+
+    def _draw_traces(self, drone_id: str, view: _DroneView) -> None:
+        versions = (view.tam_trace.version, view.ro_trace.version)
+        if versions == view.drawn_versions:
+            return
+        view.drawn_versions = versions
+        for name, trace, colour, visible in (
+            ("tam_path", view.tam_trace, TAM_COLOUR, True),
+            ("ro_path", view.ro_trace, RO_COLOUR, self.show_ro.value),
+        ):
+            if len(trace) < 2:
+                continue
+            self._handles[f"{drone_id}/{name}"] = self.server.scene.add_line_segments(
+                f"/{drone_id}/{name}",
+                trace.segments(),
+                colors=colour,
+                thickness=3.0,
+                thickness_units="screen",
+                visible=visible,
+            )
+
+    def _draw_sweep(self, drone_id: str, points_odom: npt.NDArray[np.float32]) -> None:
+        view = self._view(drone_id)
+        scene = self.server.scene
+        self._handles[f"{drone_id}/sweep"] = scene.add_point_cloud(
+            f"/{drone_id}/sweep",
+            points_odom,
+            height_colours(points_odom),
+            point_size=SWEEP_POINT_SIZE_M,
+            point_shape="circle",
+            precision="float32",
+            visible=self.show_sweep.value,
+        )
+        view.map.add(points_odom)
+        self._handles[f"{drone_id}/map"] = scene.add_point_cloud(
+            f"/{drone_id}/map",
+            view.map.points_odom,
+            MAP_COLOUR,
+            point_size=MAP_POINT_SIZE_M,
+            point_shape="circle",
+            precision="float32",
+            visible=self.show_map.value,
+        )
+
+    def _set_visible(self, kind: str, visible: bool) -> None:
+        for key, handle in self._handles.items():
+            if key.endswith("/" + kind):
+                handle.visible = visible
+
+    def _follow(self) -> None:
+        target = self._drones.get(str(self.camera_mode.value))
+        if target is None:
+            return
+        look_at = target.position_odom
+        for client in self.server.get_clients().values():
+            camera = client.camera
+            offset = np.asarray(camera.position) - np.asarray(camera.look_at)
+            if not np.isfinite(offset).all() or np.linalg.norm(offset) < 1e-3:
+                offset = np.asarray(FOLLOW_OFFSET_M)
+            with client.atomic():
+                camera.look_at = look_at
+                camera.position = look_at + offset

@@ -1,0 +1,197 @@
+"""A live ground station (real app + 3D view, uvicorn on loopback) and a fake drone over Zenoh."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import uvicorn
+import zenoh
+from fastapi import FastAPI
+
+from server.app import create_app
+from server.settings import ServerSettings
+from server.viz import viz_extension
+from shared import msgs
+from shared.conversions import header, odometry_msg
+from shared.keys import liveliness_key, topic_key
+from shared.se3 import from_rotvec_translation
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
+from shared.zenoh_config import client_config
+
+DRONE_ID = "d1"
+POSE_PERIOD_S = 0.05
+STATUS_PERIOD_S = 1.0
+ORBIT_RADIUS_M = 3.0
+ORBIT_RATE_RAD_S = 0.4
+START_TIMEOUT_S = 20.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@dataclass
+class LiveServer:
+    app: FastAPI
+    base_url: str
+    zenoh_endpoint: str
+
+
+@pytest.fixture
+def live_server(tmp_path: Path) -> Iterator[LiveServer]:
+    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    settings = ServerSettings(dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0)
+    app = create_app(settings, extensions=[viz_extension])
+    port = free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("server did not start")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(app, f"http://127.0.0.1:{port}", zenoh_endpoint)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15.0)
+
+
+def status_array(stamp_ns: int) -> msgs.DiagnosticArray:
+    """What the agent publishes on /tam/status (the keys web/static/app.js reads)."""
+
+    def kv(values: dict[str, str]) -> list[msgs.KeyValue]:
+        return [msgs.KeyValue(key=k, value=v) for k, v in values.items()]
+
+    return msgs.DiagnosticArray(
+        header=header(stamp_ns, "base_link"),
+        status=[
+            msgs.DiagnosticStatus(
+                name="laser",
+                message="ok",
+                values=kv({"laser_rate_hz": "39.8", "laser_dropped": "0", "laser_corrupt": "0"}),
+            ),
+            msgs.DiagnosticStatus(
+                name="servo",
+                message="ok",
+                values=kv({"servo_speed_rad_s": "3.13", "servo_speed_deviation_pct": "-0.4"}),
+            ),
+            msgs.DiagnosticStatus(
+                name="flight_controller", message="ok", values=kv({"fc_rate_hz": "99.7"})
+            ),
+            msgs.DiagnosticStatus(
+                name="odometry",
+                level=1,
+                message="1 degenerate direction",
+                values=kv({"odom_degenerate_directions": "1", "odom_residual_m": "0.012"}),
+            ),
+            msgs.DiagnosticStatus(
+                name="system", values=kv({"cpu_percent": "37", "memory_mb": "412"})
+            ),
+        ],
+    )
+
+
+def hangar_sweep(stamp_ns: int) -> msgs.PointCloud2:
+    """A box-shaped room (floor and four walls) as a float32 x, y, z cloud in odom."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    u = rng.uniform(-10.0, 10.0, n)
+    z = rng.uniform(0.0, 6.0, n)
+    side = rng.integers(0, 5, n)
+    xyz = np.stack([u, np.full(n, 10.0), z], axis=1)
+    xyz[side == 1] = np.stack([u, np.full(n, -10.0), z], axis=1)[side == 1]
+    xyz[side == 2] = np.stack([np.full(n, 10.0), u, z], axis=1)[side == 2]
+    xyz[side == 3] = np.stack([np.full(n, -10.0), u, z], axis=1)[side == 3]
+    xyz[side == 4] = np.stack([u, rng.uniform(-10, 10, n), np.zeros(n)], axis=1)[side == 4]
+    data = xyz.astype("<f4")
+    fields = [
+        msgs.PointField(name=name, offset=4 * i, datatype=msgs.PointField.FLOAT32, count=1)
+        for i, name in enumerate("xyz")
+    ]
+    return msgs.PointCloud2(
+        header=header(stamp_ns, "odom"),
+        height=1,
+        width=n,
+        fields=fields,
+        point_step=12,
+        row_step=12 * n,
+        data=data.tobytes(),
+        is_dense=True,
+    )
+
+
+class FakeDrone:
+    """Publishes a drone orbiting at 1.5 m (pose 20 Hz, RO, status 1 Hz, one sweep) + liveliness."""
+
+    def __init__(self, zenoh_endpoint: str, drone_id: str = DRONE_ID) -> None:
+        self.drone_id = drone_id
+        self.session = zenoh.open(zenoh.Config.from_json5(client_config([zenoh_endpoint])))
+        self.token = self.session.liveliness().declare_token(liveliness_key(drone_id))
+        self._pub = {
+            t: self.session.declare_publisher(topic_key(drone_id, t))
+            for t in (TOPIC_TAM_POSE, TOPIC_FC_ODOMETRY, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP)
+        }
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> FakeDrone:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        t0 = time.monotonic()
+        next_status = 0.0
+        next_sweep = 0.0
+        while not self._stop.is_set():
+            elapsed = time.monotonic() - t0
+            now_ns = time.time_ns()
+            angle = ORBIT_RATE_RAD_S * elapsed
+            position = (ORBIT_RADIUS_M * math.cos(angle), ORBIT_RADIUS_M * math.sin(angle), 1.5)
+            T_odom_base = from_rotvec_translation((0.0, 0.0, angle + math.pi / 2), position)
+            self._put(TOPIC_TAM_POSE, odometry_msg(now_ns, T_odom_base))
+            T_ro = T_odom_base.copy()
+            T_ro[:3, 3] += (0.02 * elapsed, 0.0, 0.0)
+            self._put(TOPIC_FC_ODOMETRY, odometry_msg(now_ns, T_ro))
+            if elapsed >= next_status:
+                self._put(TOPIC_TAM_STATUS, status_array(now_ns))
+                next_status += STATUS_PERIOD_S
+            if elapsed >= next_sweep:
+                self._put(TOPIC_TAM_SWEEP, hangar_sweep(now_ns))
+                next_sweep += 1.0
+            self._stop.wait(POSE_PERIOD_S)  # publishing pace, not synchronisation
+
+    def _put(self, topic: str, msg: msgs.Message) -> None:
+        self._pub[topic].put(msgs.encode(msg))
+
+    def close(self) -> None:
+        """Stop publishing and leave (the token goes: the server sees the link drop)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.token.undeclare()
+        self.session.close()
+
+
+@pytest.fixture
+def fake_drone(live_server: LiveServer) -> Iterator[FakeDrone]:
+    drone = FakeDrone(live_server.zenoh_endpoint).start()
+    try:
+        yield drone
+    finally:
+        drone.close()

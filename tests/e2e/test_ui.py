@@ -1,0 +1,99 @@
+"""The operator page in a real browser: drone online, pose moving, 3D view rendering.
+
+Needs Debian's chromium at /usr/bin/chromium (``apt-get install -y chromium``; CI installs it)
+and the ``playwright`` Python package (its own browser downloads are never used).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import Page, expect, sync_playwright
+
+from tests.e2e.conftest import DRONE_ID, FakeDrone, LiveServer
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
+VIEWPORT = {"width": 1400, "height": 820}
+UI_TIMEOUT_MS = 15_000
+VISER_CLIENT_TIMEOUT_S = 20.0
+
+if not CHROMIUM.exists():
+    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
+
+
+@pytest.fixture
+def page() -> Iterator[Page]:
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport=VIEWPORT)
+        finally:
+            browser.close()
+
+
+def test_page_shows_live_drone_and_3d_view(
+    page: Page, live_server: LiveServer, fake_drone: FakeDrone
+) -> None:
+    page.goto(live_server.base_url + "/")
+    card = page.locator(f'article.drone[data-drone="{DRONE_ID}"]')
+    expect(card.locator(".online-state")).to_have_text("online", timeout=UI_TIMEOUT_MS)
+    expect(page.locator("#server-link")).to_have_text("server connected")
+
+    position = card.locator(".position")
+    expect(position).to_contain_text("x ", timeout=UI_TIMEOUT_MS)
+    first = position.inner_text()
+    expect(position).not_to_have_text(first, timeout=UI_TIMEOUT_MS)
+
+    # The status keys the agent publishes light the panel; odometry reports a degenerate
+    # direction (amber), the rest is nominal.
+    for light, colour in (("laser", "green"), ("servo", "green"), ("FC", "green")):
+        expect(card.locator(f'tr[data-light="{light}"] .light-{colour}')).to_have_count(
+            1, timeout=UI_TIMEOUT_MS
+        )
+    expect(card.locator('tr[data-light="odometry"] .light-amber')).to_have_count(1)
+    expect(card.locator('tr[data-light="link"] .light-green')).to_have_count(1)
+
+    # The 3D view: viser's client inside the iframe, connected through the /viser proxy.
+    canvas = page.frame_locator("#viser").locator("canvas").first
+    expect(canvas).to_be_visible(timeout=UI_TIMEOUT_MS)
+    box = canvas.bounding_box()
+    assert box is not None and box["width"] > 100 and box["height"] > 100
+    scene = live_server.app.state.viz_scene
+    deadline = time.monotonic() + VISER_CLIENT_TIMEOUT_S
+    while not scene.server.get_clients():
+        assert time.monotonic() < deadline, "viser client never connected through /viser"
+        page.wait_for_timeout(100)
+    assert DRONE_ID in scene.drone_ids
+
+    page.wait_for_timeout(2000)  # let the scene draw the drone and the sweep for the picture
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT))
+    assert SCREENSHOT.stat().st_size > 10_000
+
+
+def test_banner_when_drone_link_drops(
+    page: Page, live_server: LiveServer, fake_drone: FakeDrone
+) -> None:
+    page.goto(live_server.base_url + "/")
+    card = page.locator(f'article.drone[data-drone="{DRONE_ID}"]')
+    expect(card.locator(".online-state")).to_have_text("online", timeout=UI_TIMEOUT_MS)
+    banner = page.locator("#banner")
+    expect(banner).to_be_hidden()
+    fake_drone.close()
+    expect(card.locator(".online-state")).to_have_text("offline", timeout=UI_TIMEOUT_MS)
+    expect(banner).to_be_visible()
+    expect(banner).to_contain_text(f"Link to drone {DRONE_ID} lost")

@@ -1,0 +1,350 @@
+// TAM operator UI: drone status panel, link banner, login. Plain JS, no build step, no CDN.
+"use strict";
+
+// Keys read from the agent's /tam/status DiagnosticArray values (KeyValue.key). The server
+// may pass the status on flat ({key: value}), grouped by DiagnosticStatus name
+// ({name: {level, message, values: {key: value}}}) or as ROS lists ([{name, values: [{key,
+// value}]}]); every shape is flattened, and a key is found by its own name at any depth.
+const STATUS_KEYS = Object.freeze({
+  laserRateHz: "laser_rate_hz",
+  servoSpeedRadS: "servo_speed_rad_s",
+  servoDeviationPct: "servo_speed_deviation_pct",
+  fcRateHz: "fc_rate_hz",
+  degenerateDirections: "odom_degenerate_directions",
+  residualM: "odom_residual_m",
+  laserDropped: "laser_dropped",
+  laserCorrupt: "laser_corrupt",
+  cpuPercent: "cpu_percent",
+  memoryMb: "memory_mb",
+});
+
+// Limits of the traffic lights: [green if within, amber if within, else red].
+const LIMITS = Object.freeze({
+  laserRateHz: { nominal: 40, greenFrac: 0.1, amberFrac: 0.25 },
+  fcRateHz: { nominal: 100, greenFrac: 0.1, amberFrac: 0.3 },
+  servoDeviationPct: { green: 5, amber: 10 },
+  degenerateDirections: { green: 0, amber: 1 },
+  residualM: { green: 0.03, amber: 0.08 },
+  linkAgeS: { green: 1.0, amber: 2.0 },
+  latencyMs: { green: 150, amber: 500 },
+});
+const SERVO_NOMINAL_RAD_S = Math.PI;
+const RECONNECT_MIN_MS = 500;
+const RECONNECT_MAX_MS = 10000;
+const POLL_MS = 3000;
+const TICK_MS = 250;
+const EPOCH_2001_MS = 1e12; // anything earlier is not an epoch time
+
+const drones = new Map(); // id -> {online, lastMsgMs, pose, status, card}
+let socketUp = false;
+let reconnectAtMs = 0;
+
+// ---------------------------------------------------------------- status values
+function flattenStatus(status) {
+  const flat = {};
+  const walk = (node, depth) => {
+    if (node === null || node === undefined || depth > 6) return;
+    if (Array.isArray(node)) {
+      for (const item of node) {
+        if (item && typeof item === "object" && "key" in item && "value" in item) {
+          flat[item.key] = item.value;
+        } else {
+          walk(item, depth + 1);
+        }
+      }
+      return;
+    }
+    if (typeof node !== "object") return;
+    for (const [k, v] of Object.entries(node)) {
+      if (v !== null && typeof v === "object") walk(v, depth + 1);
+      else if (!(k in flat) || depth === 0) flat[k] = v;
+    }
+  };
+  walk(status, 0);
+  return flat;
+}
+
+function number(flat, name) {
+  const v = flat[STATUS_KEYS[name]];
+  if (v === undefined || v === null || v === "") return null;
+  const x = Number(v);
+  return Number.isFinite(x) ? x : null;
+}
+
+function rateLight(value, lim) {
+  if (value === null) return "grey";
+  const dev = Math.abs(value - lim.nominal) / lim.nominal;
+  return dev <= lim.greenFrac ? "green" : dev <= lim.amberFrac ? "amber" : "red";
+}
+
+function bandLight(value, lim) {
+  if (value === null) return "grey";
+  const a = Math.abs(value);
+  return a <= lim.green ? "green" : a <= lim.amber ? "amber" : "red";
+}
+
+function worst(...lights) {
+  const order = ["red", "amber", "green", "grey"];
+  const known = lights.filter((l) => l !== "grey");
+  if (known.length === 0) return "grey";
+  return order.find((l) => known.includes(l));
+}
+
+function fmt(value, digits, unit) {
+  return value === null ? "—" : `${value.toFixed(digits)} ${unit}`;
+}
+
+// Epoch time from the API (seconds, ms or ns) → ms.
+function epochMs(t) {
+  if (t === null || t === undefined) return null;
+  const x = Number(t);
+  if (!Number.isFinite(x)) return null;
+  if (x > 1e17) return x / 1e6; // ns
+  if (x > 1e11) return x; // ms
+  return x * 1000; // s
+}
+
+function lightRows(d, nowMs) {
+  const flat = flattenStatus(d.status);
+  const laser = number(flat, "laserRateHz");
+  const fc = number(flat, "fcRateHz");
+  const speed = number(flat, "servoSpeedRadS");
+  let dev = number(flat, "servoDeviationPct");
+  if (dev === null && speed !== null) {
+    dev = (100 * (Math.abs(speed) - SERVO_NOMINAL_RAD_S)) / SERVO_NOMINAL_RAD_S;
+  }
+  const degenerate = number(flat, "degenerateDirections");
+  const residual = number(flat, "residualM");
+  const ageS = d.lastMsgMs === null ? null : (nowMs - d.lastMsgMs) / 1000;
+  const poseMs = d.pose ? epochMs(d.pose.t) : null;
+  const latency = d.latencyMs;
+  const linkLight = !d.online ? "red" : ageS === null ? "grey" : bandLight(ageS, LIMITS.linkAgeS);
+  return [
+    ["laser", rateLight(laser, LIMITS.laserRateHz), fmt(laser, 1, "Hz")],
+    [
+      "servo",
+      bandLight(dev, LIMITS.servoDeviationPct),
+      speed === null && dev === null
+        ? "—"
+        : `${fmt(speed, 2, "rad/s")} (${dev === null ? "—" : dev.toFixed(1) + " %"})`,
+    ],
+    ["FC", rateLight(fc, LIMITS.fcRateHz), fmt(fc, 0, "Hz")],
+    [
+      "odometry",
+      worst(
+        bandLight(degenerate, LIMITS.degenerateDirections),
+        bandLight(residual, LIMITS.residualM),
+      ),
+      `${degenerate === null ? "—" : degenerate} degenerate, ${fmt(residual, 3, "m")}`,
+    ],
+    ["link", linkLight, d.online ? `last ${ageS === null ? "—" : ageS.toFixed(1) + " s"}` : "lost"],
+    [
+      "latency",
+      bandLight(latency, LIMITS.latencyMs),
+      latency === null || poseMs === null ? "—" : `${latency.toFixed(0)} ms`,
+    ],
+  ];
+}
+
+function extraText(d) {
+  const flat = flattenStatus(d.status);
+  const parts = [];
+  const dropped = number(flat, "laserDropped");
+  const corrupt = number(flat, "laserCorrupt");
+  const cpu = number(flat, "cpuPercent");
+  const mem = number(flat, "memoryMb");
+  if (dropped !== null || corrupt !== null) {
+    parts.push(`scans dropped ${dropped ?? "—"} corrupt ${corrupt ?? "—"}`);
+  }
+  if (cpu !== null) parts.push(`CPU ${cpu.toFixed(0)} %`);
+  if (mem !== null) parts.push(`mem ${mem.toFixed(0)} MB`);
+  return parts.join(" · ");
+}
+
+// ---------------------------------------------------------------- drone cards
+function drone(id) {
+  let d = drones.get(id);
+  if (!d) {
+    const card = document.getElementById("drone-card").content.firstElementChild.cloneNode(true);
+    card.dataset.drone = id;
+    card.querySelector(".drone-id").textContent = id;
+    document.getElementById("drones").appendChild(card);
+    document.getElementById("no-drones").classList.add("hidden");
+    d = { online: false, lastMsgMs: null, pose: null, status: {}, latencyMs: null, card };
+    drones.set(id, d);
+  }
+  return d;
+}
+
+function applyRecord(rec) {
+  if (!rec || typeof rec.id !== "string") return;
+  const d = drone(rec.id);
+  d.online = Boolean(rec.online);
+  const seen = epochMs(rec.last_seen);
+  if (seen !== null && seen > EPOCH_2001_MS) d.lastMsgMs = Math.max(d.lastMsgMs ?? 0, Math.min(seen, Date.now()));
+  if (rec.pose) setPose(d, rec.pose, false);
+  if (rec.status) d.status = rec.status;
+}
+
+// End-to-end latency: the pose's own stamp to its arrival at the server (the event's last_seen),
+// so a busy browser does not count; without last_seen, to its arrival here.
+function setPose(d, pose, live, serverSeen) {
+  d.pose = pose;
+  const poseMs = epochMs(pose.t);
+  if (!live || poseMs === null) return;
+  const seenMs = epochMs(serverSeen);
+  d.latencyMs = (seenMs !== null && seenMs > EPOCH_2001_MS ? seenMs : Date.now()) - poseMs;
+}
+
+function render(nowMs) {
+  let lost = [];
+  for (const [id, d] of drones) {
+    const c = d.card;
+    c.classList.toggle("offline", !d.online);
+    c.querySelector(".online-state").textContent = d.online ? "online" : "offline";
+    c.querySelector(".online-light").className = `light online-light light-${d.online ? "green" : "red"}`;
+    c.querySelector(".age").textContent =
+      d.lastMsgMs === null ? "" : `${((nowMs - d.lastMsgMs) / 1000).toFixed(1)} s ago`;
+    const p = d.pose && d.pose.position;
+    c.querySelector(".position").textContent = Array.isArray(p)
+      ? `x ${p[0].toFixed(2)}  y ${p[1].toFixed(2)}  z ${p[2].toFixed(2)} m`
+      : "position —";
+    const body = c.querySelector(".lights tbody");
+    body.replaceChildren(
+      ...lightRows(d, nowMs).map(([name, light, text]) => {
+        const tr = document.createElement("tr");
+        tr.dataset.light = name;
+        tr.innerHTML = `<td><span class="light light-${light}" title="${light}"></span></td><th></th><td class="mono"></td>`;
+        tr.children[1].textContent = name;
+        tr.children[2].textContent = text;
+        return tr;
+      }),
+    );
+    c.querySelector(".extra").textContent = extraText(d);
+    if (!d.online) lost.push(id);
+  }
+  const banner = document.getElementById("banner");
+  let text = "";
+  if (!socketUp) {
+    const s = Math.max(0, (reconnectAtMs - nowMs) / 1000);
+    text = `Connection to the ground station server lost — reconnecting${s > 0.05 ? ` in ${s.toFixed(1)} s` : "…"}`;
+  } else if (lost.length) {
+    text = `Link to drone ${lost.join(", ")} lost`;
+  }
+  banner.textContent = text;
+  banner.classList.toggle("hidden", text === "");
+  const pill = document.getElementById("server-link");
+  pill.textContent = socketUp ? "server connected" : "server disconnected";
+  pill.className = `pill pill-${socketUp ? "green" : "red"}`;
+}
+
+// ---------------------------------------------------------------- websocket
+function handleEvent(ev) {
+  if (Array.isArray(ev)) {
+    ev.forEach(applyRecord);
+    return;
+  }
+  if (!ev || typeof ev !== "object") return;
+  if (ev.type === "snapshot") {
+    (ev.drones || []).forEach(applyRecord);
+    return;
+  }
+  if (typeof ev.drone !== "string") return;
+  const d = drone(ev.drone);
+  const seen = epochMs(ev.last_seen);
+  d.lastMsgMs = seen !== null && seen > EPOCH_2001_MS ? Math.min(seen, Date.now()) : Date.now();
+  switch (ev.type) {
+    // online/offline come only from the server's link events and snapshots: a pose that was
+    // waiting in the server's latest-wins slot may arrive just after the offline event.
+    case "pose":
+      setPose(d, ev.pose || ev, true, ev.last_seen);
+      break;
+    case "status":
+      d.status = ev.status ?? ev.values ?? {};
+      break;
+    case "online":
+      d.online = true;
+      break;
+    case "offline":
+      d.online = false;
+      break;
+    default:
+      break;
+  }
+}
+
+function connect(attempt) {
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`;
+  const ws = new WebSocket(url);
+  ws.onopen = () => {
+    socketUp = true;
+    attempt = 0;
+  };
+  ws.onmessage = (msg) => {
+    try {
+      handleEvent(JSON.parse(msg.data));
+    } catch (err) {
+      console.warn("bad event", err);
+    }
+  };
+  ws.onclose = () => {
+    socketUp = false;
+    const delay = Math.min(RECONNECT_MAX_MS, RECONNECT_MIN_MS * 2 ** attempt);
+    reconnectAtMs = Date.now() + delay;
+    setTimeout(() => connect(attempt + 1), delay);
+  };
+}
+
+async function poll() {
+  try {
+    const r = await fetch("/api/drones", { credentials: "same-origin" });
+    if (r.ok) (await r.json()).forEach(applyRecord);
+  } catch (err) {
+    // the websocket banner already says the server is unreachable
+  }
+}
+
+// ---------------------------------------------------------------- login
+async function showRole() {
+  const el = document.getElementById("role");
+  try {
+    const r = await fetch("/api/me", { credentials: "same-origin" });
+    const me = r.ok ? await r.json() : null;
+    el.textContent = `role: ${me && me.role ? me.role : "none"}`;
+    el.dataset.role = me && me.role ? me.role : "";
+  } catch (err) {
+    el.textContent = "role: ?";
+  }
+}
+
+async function login(event) {
+  event.preventDefault();
+  const input = document.getElementById("password");
+  const msg = document.getElementById("login-msg");
+  try {
+    const r = await fetch("/api/login", {
+      method: "POST",
+      credentials: "same-origin",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ password: input.value }),
+    });
+    if (r.ok) {
+      msg.textContent = "";
+      input.value = "";
+    } else {
+      const body = await r.json().catch(() => ({}));
+      msg.textContent = body.detail || `login failed (${r.status})`;
+    }
+  } catch (err) {
+    msg.textContent = "server unreachable";
+  }
+  showRole();
+}
+
+document.getElementById("login").addEventListener("submit", login);
+showRole();
+poll();
+connect(0);
+setInterval(poll, POLL_MS);
+setInterval(() => render(Date.now()), TICK_MS);
+render(Date.now());

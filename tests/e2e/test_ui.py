@@ -11,7 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Page, expect, sync_playwright
+from playwright.sync_api import Page, ViewportSize, expect, sync_playwright
 
 from tests.e2e.conftest import DRONE_ID, FakeDrone, LiveServer
 
@@ -27,7 +27,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
-VIEWPORT = {"width": 1400, "height": 820}
+VIEWPORT = ViewportSize(width=1400, height=820)
 UI_TIMEOUT_MS = 15_000
 VISER_CLIENT_TIMEOUT_S = 20.0
 

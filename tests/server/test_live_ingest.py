@@ -160,7 +160,8 @@ def test_closed_agent_session_goes_offline_within_2_s(
 ) -> None:
     agent = zenoh.open(zenoh.Config.from_json5(client_config([endpoint])))
     try:
-        agent.liveliness().declare_token(liveliness_key("d5"))
+        # Keep the token referenced: a dropped token object is undeclared at once.
+        token = agent.liveliness().declare_token(liveliness_key("d5"))
         _publish_until(
             agent,
             topic_key("d5", TOPIC_TAM_POSE),
@@ -169,7 +170,10 @@ def test_closed_agent_session_goes_offline_within_2_s(
         )
     finally:
         agent.close()
+    closed_at = time.monotonic()
     wait_for(lambda: not _online(live_client, "d5"), deadline_s=2.0, what="d5 offline")
+    assert time.monotonic() - closed_at < 1.5  # the router dropped the token, no 2 s silence
+    del token
 
 
 def test_websocket_snapshot_then_pose_event(

@@ -21,7 +21,6 @@ import numpy.typing as npt
 from server.clouds import xyz_from_pointcloud2
 from server.trajectory import Trajectory
 from shared import msgs
-from shared.conversions import pose_matrix
 from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
 
@@ -29,6 +28,7 @@ log = logging.getLogger(__name__)
 
 EVENT_ONLINE = "online"
 EVENT_OFFLINE = "offline"
+MIN_QUATERNION_NORM = 1e-9
 OFFLINE_AFTER_S = 2.0
 """A drone with no message for this long is shown offline."""
 
@@ -38,10 +38,35 @@ RawListener = Callable[[str, str, int, bytes], None]
 
 @dataclass(slots=True)
 class PoseSample:
-    """A corrected pose: stamp (epoch ns) and ``T_odom_base`` (4×4)."""
+    """A corrected pose ``odom`` → ``base_link``: stamp (epoch ns), position (m) and unit
+    quaternion (xyzw) as received; :attr:`T_odom_base` is the 4×4 matrix."""
 
     stamp_ns: int
-    T_odom_base: npt.NDArray[np.float64]
+    position_xyz: npt.NDArray[np.float64]
+    q_xyzw: npt.NDArray[np.float64]
+
+    @classmethod
+    def from_pose(cls, stamp_ns: int, pose: msgs.Pose) -> PoseSample:
+        """Raises ``ValueError`` for a non-finite position or a zero/non-finite quaternion."""
+        p, q = pose.position, pose.orientation
+        position = np.array([p.x, p.y, p.z], dtype=np.float64)
+        q_xyzw = np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
+        norm = float(np.linalg.norm(q_xyzw))
+        if not (np.isfinite(position).all() and np.isfinite(norm) and norm > MIN_QUATERNION_NORM):
+            raise ValueError("pose with a non-finite position or a zero quaternion")
+        return cls(stamp_ns, position, q_xyzw / norm)
+
+    @property
+    def T_odom_base(self) -> npt.NDArray[np.float64]:
+        x, y, z, w = self.q_xyzw
+        T = np.eye(4)
+        T[:3, :3] = [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+        T[:3, 3] = self.position_xyz
+        return T
 
 
 @dataclass(slots=True)
@@ -189,9 +214,9 @@ class DroneRegistry:
         if isinstance(update, PoseSample):
             if topic == TOPIC_TAM_POSE:
                 state.pose = update
-                state.trajectory.append(update.stamp_ns, update.T_odom_base[:3, 3])
+                state.trajectory.append(update.stamp_ns, update.position_xyz)
             else:
-                state.ro_trajectory.append(update.stamp_ns, update.T_odom_base[:3, 3])
+                state.ro_trajectory.append(update.stamp_ns, update.position_xyz)
         elif isinstance(update, SweepSample):
             state.sweep = update
         elif isinstance(update, dict):
@@ -225,10 +250,7 @@ class DroneRegistry:
 def _derive(topic: str, msg: Any) -> PoseSample | SweepSample | dict[str, dict[str, Any]] | None:
     """What ``msg`` changes in a drone's state (computed before anything is changed)."""
     if topic in (TOPIC_TAM_POSE, TOPIC_FC_ODOMETRY):
-        T_odom_base = pose_matrix(msg.pose.pose)
-        if not np.isfinite(T_odom_base).all():
-            raise ValueError(f"{topic}: pose is not finite")
-        return PoseSample(msg.header.stamp.to_ns(), T_odom_base)
+        return PoseSample.from_pose(msg.header.stamp.to_ns(), msg.pose.pose)
     if topic == TOPIC_TAM_STATUS:
         return status_dict(msg)
     if topic == TOPIC_TAM_SWEEP:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any
 
 from server.state import DroneState, PoseSample
-from shared import se3
 from shared.conversions import FRAME_ODOM
 from shared.timeutil import NS_PER_S
 
@@ -14,11 +13,11 @@ def pose_json(pose: PoseSample | None) -> dict[str, Any] | None:
     """``{"t", "position": [x, y, z], "orientation_wxyz": [w, x, y, z], "frame": "odom"}``."""
     if pose is None:
         return None
-    t_xyz, q_xyzw = se3.to_translation_quaternion(pose.T_odom_base)
+    x, y, z, w = pose.q_xyzw.tolist()
     return {
         "t": pose.stamp_ns / NS_PER_S,
-        "position": [float(v) for v in t_xyz],
-        "orientation_wxyz": [float(v) for v in se3.quat_xyzw_to_wxyz(q_xyzw)],
+        "position": pose.position_xyz.tolist(),
+        "orientation_wxyz": [w, x, y, z],
         "frame": FRAME_ODOM,
     }
 

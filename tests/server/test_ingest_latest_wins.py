@@ -1,0 +1,70 @@
+"""ZenohIngest without HTTP: raw bytes reach the raw listener; a busy loop sees only the latest
+sample per (drone, topic), so nothing queues up."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import numpy as np
+import zenoh
+
+from server.ingest import ZenohIngest
+from server.state import DroneRegistry
+from shared import msgs
+from shared.conversions import odometry_msg
+from shared.keys import topic_key
+from shared.topics import TOPIC_TAM_POSE
+from shared.zenoh_config import client_config
+from tests.server.conftest import wait_for
+
+T0_NS = 1_765_000_000_000_000_000
+N_SAMPLES = 50
+
+
+def test_busy_loop_gets_latest_pose_and_recorder_gets_every_payload(endpoint: str) -> None:
+    registry = DroneRegistry()
+    raw_seen: list[tuple[str, str, int, bytes]] = []
+    lock = threading.Lock()
+
+    def record(drone: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
+        with lock:
+            raw_seen.append((drone, topic, recv_time_ns, raw))
+
+    registry.add_raw_listener(record)
+    loop = asyncio.new_event_loop()  # not running: stands for a loop busy elsewhere
+    ingest = ZenohIngest(registry, [endpoint])
+    ingest.open(loop)
+    drone = zenoh.open(zenoh.Config.from_json5(client_config([endpoint])))
+    try:
+        key = topic_key("d1", TOPIC_TAM_POSE)
+        payloads = []
+        for k in range(N_SAMPLES):
+            T = np.eye(4)
+            T[0, 3] = float(k)
+            payloads.append(msgs.encode(odometry_msg(T0_NS + k, T)))
+
+        def subscribed() -> bool:
+            with lock:
+                if raw_seen:
+                    return True
+            drone.put(key, payloads[0])  # until the subscription is matched
+            return False
+
+        wait_for(subscribed, what="first sample")
+        with lock:
+            raw_seen.clear()
+        for payload in payloads:
+            drone.put(key, payload)
+        wait_for(lambda: len(raw_seen) == N_SAMPLES, what="every payload recorded")
+        loop.run_until_complete(asyncio.sleep(0.05))
+    finally:
+        drone.close()
+        ingest.close()
+        loop.close()
+    assert [r[3] for r in raw_seen] == payloads
+    assert all(r[:2] == ("d1", TOPIC_TAM_POSE) for r in raw_seen)
+    state = registry.drone("d1")
+    assert state is not None and state.pose is not None
+    assert state.pose.position_xyz[0] == N_SAMPLES - 1  # the latest won
+    assert state.superseded[TOPIC_TAM_POSE] >= N_SAMPLES - 1

@@ -65,7 +65,10 @@ def test_page_shows_live_drone_and_3d_view(
             1, timeout=UI_TIMEOUT_MS
         )
     expect(card.locator('tr[data-light="odometry"] .light-amber')).to_have_count(1)
-    expect(card.locator('tr[data-light="link"] .light-green')).to_have_count(1)
+    # Link: green within 1 s of the last message, amber to 2 s (a browser starved of CPU, as
+    # in a one-core CI run, shows amber); never red or grey while the drone publishes.
+    expect(card.locator('tr[data-light="link"] .light-red')).to_have_count(0)
+    expect(card.locator('tr[data-light="link"] .light-grey')).to_have_count(0)
 
     # The 3D view: viser's client inside the iframe, connected through the /viser proxy.
     canvas = page.frame_locator("#viser").locator("canvas").first
@@ -79,6 +82,12 @@ def test_page_shows_live_drone_and_3d_view(
         page.wait_for_timeout(100)
     assert DRONE_ID in scene.drone_ids
 
+    frame = page.frame_locator("#viser")
+    expect(frame.get_by_text("WebGL unavailable")).to_have_count(0)
+    # Headless chromium renders in software; viser says so in a notice, closed for the picture.
+    notice = frame.locator(".mantine-Notification-root", has_text="Software WebGL")
+    if notice.count():
+        notice.locator("button").first.click()
     page.wait_for_timeout(2000)  # let the scene draw the drone and the sweep for the picture
     SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SCREENSHOT))

@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import viser
 
 from server.viz.cloud import VoxelMap, height_colours
 from server.viz.scene import LiveScene
@@ -59,6 +60,7 @@ def test_ro_trace_hidden_until_toggled(scene: LiveScene) -> None:
 def test_sweep_drawn_float32_and_accumulated(scene: LiveScene) -> None:
     scene.on_message("d1", TOPIC_TAM_SWEEP, hangar_sweep(0))
     sweep = scene._handles["d1/sweep"]
+    assert isinstance(sweep, viser.PointCloudHandle)
     assert sweep.points.dtype == np.float32 and len(sweep.points) == 4000
     assert len(scene._drones["d1"].map) > 1000
 

@@ -73,6 +73,15 @@ class SensorMonitor:
             # Started less than a window ago: the rate over the time it has been running.
             return (len(arrivals) - 1) * NS_PER_S / running_ns if running_ns > 0 else 0.0
 
+    def age_s(self, topic: str, now_ns: int | None = None) -> float:
+        """Seconds since the last ``topic`` message arrived (inf if none ever did)."""
+        now = time.time_ns() if now_ns is None else now_ns
+        with self._lock:
+            arrivals = self._arrivals.get(topic)
+            if not arrivals:
+                return float("inf")
+            return (now - arrivals[-1]) / NS_PER_S
+
     def servo_speed(self) -> ServoSpeed | None:
         """Mean speed over the window from encoder positions (None before two samples)."""
         with self._lock:

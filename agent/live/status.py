@@ -2,10 +2,11 @@
 
 Statuses (``name``) and their keys (``KeyValue.key``, values as decimal strings):
 
-- ``laser``: ``rate_hz``, ``dropped``, ``corrupt``
-- ``servo``: ``rate_hz``, ``speed_rad_s``, ``speed_deviation_pct`` (from π rad/s)
-- ``fc``: ``rate_hz``
-- ``imu``: ``rate_hz``
+- ``laser``: ``rate_hz``, ``age_s`` (since the last message), ``dropped``, ``corrupt``
+- ``servo``: ``rate_hz``, ``age_s``, ``speed_rad_s``, ``speed_deviation_pct`` (from π rad/s),
+  ``corrupt``
+- ``fc``: ``rate_hz``, ``age_s``
+- ``imu``: ``rate_hz``, ``age_s`` (optional sensor: always OK)
 - ``odometry``: ``sweeps``, ``correspondences``, ``residual_rms_m``, ``degenerate_directions``,
   ``still``, ``processing_ms``, ``queue_depth``, ``dropped``
 - ``system``: ``cpu_percent``, ``rss_mb``, ``publish_errors``, ``record_errors``,
@@ -29,7 +30,9 @@ NOMINAL_LASER_HZ = 40.0
 NOMINAL_ENCODER_HZ = 100.0
 NOMINAL_FC_HZ = 100.0
 RATE_WARN_FRACTION = 0.9
-"""A sensor below 90 % of its nominal rate is WARN; silent is ERROR."""
+"""A sensor below 90 % of its nominal rate is WARN."""
+STALE_AFTER_S = 0.5
+"""A sensor silent this long is ERROR (with the 1 Hz status: shown within 1.5 s, DESIGN §7)."""
 SERVO_DEVIATION_WARN_PCT = 5.0
 
 OK, WARN, ERROR = (
@@ -76,12 +79,16 @@ def _text(value: object) -> str:
     return str(value)
 
 
-def _rate_level(rate_hz: float, nominal_hz: float) -> tuple[int, str]:
-    if rate_hz <= 0.0:
-        return ERROR, "no data"
+def _rate_level(rate_hz: float, nominal_hz: float, age_s: float) -> tuple[int, str]:
+    if age_s > STALE_AFTER_S:
+        return ERROR, "no data" if age_s == float("inf") else f"no data for {age_s:.1f} s"
     if rate_hz < RATE_WARN_FRACTION * nominal_hz:
         return WARN, f"slow: {rate_hz:.1f} Hz"
     return OK, f"{rate_hz:.1f} Hz"
+
+
+def _rate_age(monitor: SensorMonitor, topic: str, now_ns: int) -> tuple[float, float]:
+    return monitor.rate_hz(topic, now_ns), monitor.age_s(topic, now_ns)
 
 
 def build_status(
@@ -93,29 +100,30 @@ def build_status(
     counters: AgentCounters,
     load: SystemLoad,
 ) -> msgs.DiagnosticArray:
-    laser_hz = monitor.rate_hz(TOPIC_SCAN, stamp_ns)
-    level, text = _rate_level(laser_hz, NOMINAL_LASER_HZ)
+    laser_hz, laser_age = _rate_age(monitor, TOPIC_SCAN, stamp_ns)
+    level, text = _rate_level(laser_hz, NOMINAL_LASER_HZ, laser_age)
     laser = _status(
-        level, "laser", text, drone_id, rate_hz=laser_hz,
+        level, "laser", text, drone_id, rate_hz=laser_hz, age_s=laser_age,
         dropped=source_errors.get("laser_dropped", 0),
         corrupt=source_errors.get("laser_corrupt", 0),
     )  # fmt: skip
-    servo_hz = monitor.rate_hz(TOPIC_JOINT_STATES, stamp_ns)
-    level, text = _rate_level(servo_hz, NOMINAL_ENCODER_HZ)
+    servo_hz, servo_age = _rate_age(monitor, TOPIC_JOINT_STATES, stamp_ns)
+    level, text = _rate_level(servo_hz, NOMINAL_ENCODER_HZ, servo_age)
     speed = monitor.servo_speed()
     speed_rad_s = speed.speed_rad_s if speed else 0.0
     deviation = speed.deviation_pct if speed else -100.0
     if level == OK and abs(deviation) > SERVO_DEVIATION_WARN_PCT:
         level, text = WARN, f"speed off by {deviation:+.1f} %"
     servo = _status(
-        level, "servo", text, drone_id, rate_hz=servo_hz, speed_rad_s=speed_rad_s,
-        speed_deviation_pct=deviation, corrupt=source_errors.get("servo_corrupt", 0),
+        level, "servo", text, drone_id, rate_hz=servo_hz, age_s=servo_age,
+        speed_rad_s=speed_rad_s, speed_deviation_pct=deviation,
+        corrupt=source_errors.get("servo_corrupt", 0),
     )  # fmt: skip
-    fc_hz = monitor.rate_hz(TOPIC_FC_ODOMETRY, stamp_ns)
-    level, text = _rate_level(fc_hz, NOMINAL_FC_HZ)
-    fc = _status(level, "fc", text, drone_id, rate_hz=fc_hz)
-    imu_hz = monitor.rate_hz(TOPIC_IMU, stamp_ns)
-    imu = _status(OK, "imu", f"{imu_hz:.1f} Hz", drone_id, rate_hz=imu_hz)
+    fc_hz, fc_age = _rate_age(monitor, TOPIC_FC_ODOMETRY, stamp_ns)
+    level, text = _rate_level(fc_hz, NOMINAL_FC_HZ, fc_age)
+    fc = _status(level, "fc", text, drone_id, rate_hz=fc_hz, age_s=fc_age)
+    imu_hz, imu_age = _rate_age(monitor, TOPIC_IMU, stamp_ns)
+    imu = _status(OK, "imu", f"{imu_hz:.1f} Hz", drone_id, rate_hz=imu_hz, age_s=imu_age)
     odometry = _odometry_status(drone_id, health, counters)
     system = _status(
         WARN if counters.publish_errors or counters.record_errors else OK, "system",

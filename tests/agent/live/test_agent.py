@@ -30,6 +30,7 @@ DEADLINE_S = 10.0
 POSE_TOLERANCE_M = 0.10
 MIN_POSE_HZ = 20.0
 LASER_RANGE_M = 30.0
+BUDGET_BYTES_PER_S = 250_000
 SWEEP_TRAVEL_M = 2.0
 """A sweep lasts ~1 s: the drone moves < 2 m during it."""
 
@@ -134,6 +135,17 @@ def test_ro_forwarded_at_10_hz(flight: Flight) -> None:
         for _, b in received.payloads(TOPIC_FC_ODOMETRY)
     ]
     assert np.median(np.diff(stamps)) == pytest.approx(0.1 * NS_PER_S, rel=0.05)
+
+
+def test_stream_stays_within_250_kB_per_s(flight: Flight) -> None:
+    received = flight.router.received
+    assert wait_for(lambda: len(received.payloads(TOPIC_TAM_SWEEP)) >= 4, DEADLINE_S)
+    rows = [r for topic in received.topics() for r in received.payloads(topic)]
+    first_ns = min(t for t, _ in received.payloads(TOPIC_TAM_POSE))
+    last_ns = max(t for t, _ in rows)
+    rows = [r for r in rows if r[0] >= first_ns]
+    bytes_per_s = sum(len(data) for _, data in rows) / ((last_ns - first_ns) / NS_PER_S)
+    assert bytes_per_s <= BUDGET_BYTES_PER_S
 
 
 def test_stop_removes_token_and_leaves_a_readable_log(flight: Flight) -> None:

@@ -51,6 +51,10 @@ class Received:
         with self.lock:
             return list(self.by_topic.get(topic, []))
 
+    def topics(self) -> list[str]:
+        with self.lock:
+            return list(self.by_topic)
+
     def kinds(self, key: str) -> list[zenoh.SampleKind]:
         with self.lock:
             return [kind for k, kind in self.liveliness if k == key]

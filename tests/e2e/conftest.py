@@ -83,24 +83,24 @@ def status_array(stamp_ns: int) -> msgs.DiagnosticArray:
             msgs.DiagnosticStatus(
                 name="laser",
                 message="ok",
-                values=kv({"laser_rate_hz": "39.8", "laser_dropped": "0", "laser_corrupt": "0"}),
+                values=kv({"rate_hz": "39.8", "dropped": "0", "corrupt": "0"}),
             ),
             msgs.DiagnosticStatus(
                 name="servo",
                 message="ok",
-                values=kv({"servo_speed_rad_s": "3.13", "servo_speed_deviation_pct": "-0.4"}),
+                values=kv({"speed_rad_s": "3.13", "speed_deviation_pct": "-0.4"}),
             ),
             msgs.DiagnosticStatus(
-                name="flight_controller", message="ok", values=kv({"fc_rate_hz": "99.7"})
+                name="fc", message="ok", values=kv({"rate_hz": "99.7"})
             ),
             msgs.DiagnosticStatus(
                 name="odometry",
                 level=1,
                 message="1 degenerate direction",
-                values=kv({"odom_degenerate_directions": "1", "odom_residual_m": "0.012"}),
+                values=kv({"degenerate_directions": "1", "residual_rms_m": "0.012"}),
             ),
             msgs.DiagnosticStatus(
-                name="system", values=kv({"cpu_percent": "37", "memory_mb": "412"})
+                name="system", values=kv({"cpu_percent": "37", "rss_mb": "412"})
             ),
         ],
     )

@@ -1,21 +1,19 @@
 // TAM operator UI: drone status panel, link banner, login. Plain JS, no build step, no CDN.
 "use strict";
 
-// Keys read from the agent's /tam/status DiagnosticArray values (KeyValue.key). The server
-// may pass the status on flat ({key: value}), grouped by DiagnosticStatus name
-// ({name: {level, message, values: {key: value}}}) or as ROS lists ([{name, values: [{key,
-// value}]}]); every shape is flattened, and a key is found by its own name at any depth.
+// "<DiagnosticStatus name>.<KeyValue key>" of the agent's /tam/status (agent/live/status.py;
+// tests/web/test_status_keys.py checks that the agent publishes every one of them).
 const STATUS_KEYS = Object.freeze({
-  laserRateHz: "laser_rate_hz",
-  servoSpeedRadS: "servo_speed_rad_s",
-  servoDeviationPct: "servo_speed_deviation_pct",
-  fcRateHz: "fc_rate_hz",
-  degenerateDirections: "odom_degenerate_directions",
-  residualM: "odom_residual_m",
-  laserDropped: "laser_dropped",
-  laserCorrupt: "laser_corrupt",
-  cpuPercent: "cpu_percent",
-  memoryMb: "memory_mb",
+  laserRateHz: "laser.rate_hz",
+  servoSpeedRadS: "servo.speed_rad_s",
+  servoDeviationPct: "servo.speed_deviation_pct",
+  fcRateHz: "fc.rate_hz",
+  degenerateDirections: "odometry.degenerate_directions",
+  residualM: "odometry.residual_rms_m",
+  laserDropped: "laser.dropped",
+  laserCorrupt: "laser.corrupt",
+  cpuPercent: "system.cpu_percent",
+  memoryMb: "system.rss_mb",
 });
 
 // Limits of the traffic lights: [green if within, amber if within, else red].
@@ -41,26 +39,14 @@ let reconnectAtMs = 0;
 
 // ---------------------------------------------------------------- status values
 function flattenStatus(status) {
+  // The server's status: {name: {level, message, values: {key: value}}} → {"name.key": value}.
   const flat = {};
-  const walk = (node, depth) => {
-    if (node === null || node === undefined || depth > 6) return;
-    if (Array.isArray(node)) {
-      for (const item of node) {
-        if (item && typeof item === "object" && "key" in item && "value" in item) {
-          flat[item.key] = item.value;
-        } else {
-          walk(item, depth + 1);
-        }
-      }
-      return;
-    }
-    if (typeof node !== "object") return;
-    for (const [k, v] of Object.entries(node)) {
-      if (v !== null && typeof v === "object") walk(v, depth + 1);
-      else if (!(k in flat) || depth === 0) flat[k] = v;
-    }
-  };
-  walk(status, 0);
+  if (!status || typeof status !== "object") return flat;
+  for (const [name, entry] of Object.entries(status)) {
+    const values = entry && typeof entry === "object" ? entry.values : null;
+    if (!values || typeof values !== "object") continue;
+    for (const [key, value] of Object.entries(values)) flat[`${name}.${key}`] = value;
+  }
   return flat;
 }
 

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from server.clouds import xyz_from_pointcloud2
 from server.trajectory import Trajectory
 from shared import msgs
+from shared.pointcloud import pointcloud2_xyz
 from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
 
@@ -254,5 +254,5 @@ def _derive(topic: str, msg: Any) -> PoseSample | SweepSample | dict[str, dict[s
     if topic == TOPIC_TAM_STATUS:
         return status_dict(msg)
     if topic == TOPIC_TAM_SWEEP:
-        return SweepSample(msg.header.stamp.to_ns(), xyz_from_pointcloud2(msg))
+        return SweepSample(msg.header.stamp.to_ns(), pointcloud2_xyz(msg))
     return None

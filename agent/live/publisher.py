@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from agent.live.cloud import downsample_sweep, pointcloud2_msg
+from agent.live.cloud import downsample_sweep
 from agent.live.pipeline import PoseEstimate
 from agent.odometry.tracker import SweepResult
 from shared import conversions as conv
 from shared import keys, msgs
+from shared.pointcloud import xyz_pointcloud2
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
 from shared.zenoh_config import client_config
 
@@ -167,7 +168,7 @@ class ZenohPublisher:
     def publish_sweep(self, result: SweepResult, stamp_ns: int) -> None:
         """``/tam/sweep``: the corrected sweep, voxel-downsampled, in ``odom``."""
         try:
-            cloud = pointcloud2_msg(stamp_ns, downsample_sweep(result.cloud_odom))
+            cloud = xyz_pointcloud2(stamp_ns, downsample_sweep(result.cloud_odom))
         except Exception:
             self.stats.topics[TOPIC_TAM_SWEEP].errors += 1
             logger.exception("sweep cloud failed")

@@ -18,7 +18,7 @@ from agent.odometry.correspondences import (
     PLANE_EIGEN_RATIO,
     Geometry,
 )
-from agent.odometry.voxel import voxel_first_indices
+from shared.voxel import voxel_first_indices
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

@@ -27,7 +27,7 @@ from agent.odometry.organized import OrganizedCloud
 from agent.odometry.pose_track import PoseTrack
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
 from agent.odometry.sweep_poses import SweepPoses
-from agent.odometry.voxel import voxel_first_indices
+from shared.voxel import voxel_first_indices
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

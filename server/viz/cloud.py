@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from shared.voxel import voxel_keys
+
 FloatArray = npt.NDArray[np.float32]
 
 MAP_VOXEL_M = 0.10
@@ -25,13 +27,6 @@ def height_colours(points_odom: FloatArray) -> npt.NDArray[np.uint8]:
     g = 1.0 - np.abs(2.0 * u - 1.0)
     b = np.clip(1.0 - 2.0 * u + 0.5, 0.0, 1.0)
     return (np.stack([r, g, b], axis=1) * 255.0).astype(np.uint8)
-
-
-def voxel_keys(points: FloatArray, voxel_m: float) -> npt.NDArray[np.int64]:
-    """One int64 key per point naming its voxel (21 bits per axis, ±100 km at 10 cm)."""
-    idx = np.floor(points.astype(np.float64) / voxel_m).astype(np.int64) + (1 << 20)
-    idx = np.clip(idx, 0, (1 << 21) - 1)
-    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
 
 
 class VoxelMap:

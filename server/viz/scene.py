@@ -18,10 +18,10 @@ import numpy.typing as npt
 import rich
 import viser
 
-from server.clouds import CloudFormatError, xyz_from_pointcloud2
 from server.viz.cloud import VoxelMap, height_colours
 from server.viz.trace import Trace
 from shared import msgs
+from shared.pointcloud import PointCloudFormatError, pointcloud2_xyz
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_SWEEP
 
 log = logging.getLogger(__name__)
@@ -136,8 +136,8 @@ class LiveScene:
             elif topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
                 self._view(drone_id).ro_trace.append(_pose_of(msg)[0])
             elif topic == TOPIC_TAM_SWEEP and isinstance(msg, msgs.PointCloud2):
-                self._draw_sweep(drone_id, xyz_from_pointcloud2(msg))
-        except CloudFormatError as exc:
+                self._draw_sweep(drone_id, pointcloud2_xyz(msg))
+        except PointCloudFormatError as exc:
             log.warning("drone %s: unreadable sweep: %s", drone_id, exc)
         except Exception:
             log.exception("drone %s: 3D view update for %s failed", drone_id, topic)

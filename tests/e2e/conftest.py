@@ -90,18 +90,14 @@ def status_array(stamp_ns: int) -> msgs.DiagnosticArray:
                 message="ok",
                 values=kv({"speed_rad_s": "3.13", "speed_deviation_pct": "-0.4"}),
             ),
-            msgs.DiagnosticStatus(
-                name="fc", message="ok", values=kv({"rate_hz": "99.7"})
-            ),
+            msgs.DiagnosticStatus(name="fc", message="ok", values=kv({"rate_hz": "99.7"})),
             msgs.DiagnosticStatus(
                 name="odometry",
                 level=1,
                 message="1 degenerate direction",
                 values=kv({"degenerate_directions": "1", "residual_rms_m": "0.012"}),
             ),
-            msgs.DiagnosticStatus(
-                name="system", values=kv({"cpu_percent": "37", "rss_mb": "412"})
-            ),
+            msgs.DiagnosticStatus(name="system", values=kv({"cpu_percent": "37", "rss_mb": "412"})),
         ],
     )
 

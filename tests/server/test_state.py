@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from server.clouds import CloudFormatError, xyz_from_pointcloud2
 from server.live import ClientFeed
 from server.state import EVENT_OFFLINE, EVENT_ONLINE, DroneRegistry
 from server.trajectory import Trajectory
 from shared import msgs, se3
 from shared.conversions import header, odometry_msg
+from shared.pointcloud import PointCloudFormatError, pointcloud2_xyz
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_SWEEP
 
 T0_NS = 1_765_000_000_000_000_000
@@ -61,8 +61,8 @@ def test_sweep_points_decoded_as_float32_n_by_3() -> None:
 def test_cloud_without_float32_xyz_is_refused_and_state_unchanged() -> None:
     cloud = _cloud(np.zeros((3, 3), dtype=np.float32))
     cloud.fields[1].datatype = msgs.PointField.FLOAT64
-    with pytest.raises(CloudFormatError):
-        xyz_from_pointcloud2(cloud)
+    with pytest.raises(PointCloudFormatError):
+        pointcloud2_xyz(cloud)
     short = _cloud(np.zeros((3, 3), dtype=np.float32))
     short.data = short.data[:-1]
     registry = DroneRegistry()

@@ -12,9 +12,9 @@ import pytest
 import zenoh
 
 from agent.live import LiveAgent, SimSource
-from agent.live.cloud import pointcloud2_xyz
 from agent.rawlog import RawLogReader
 from shared import keys, msgs
+from shared.pointcloud import pointcloud2_xyz
 from shared.timeutil import NS_PER_S
 from shared.topics import (
     TOPIC_FC_ODOMETRY,

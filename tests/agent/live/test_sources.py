@@ -6,9 +6,10 @@ import time
 
 import numpy as np
 
-from agent.live.cloud import MAX_SWEEP_POINTS, downsample_sweep, pointcloud2_msg, pointcloud2_xyz
+from agent.live.cloud import MAX_SWEEP_POINTS, downsample_sweep
 from agent.live.sources import SCAN_READOUT_NS, SimSource
 from shared import msgs
+from shared.pointcloud import pointcloud2_xyz, xyz_pointcloud2
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_SCAN, TOPIC_TF_STATIC
 
 LATE_TOLERANCE_NS = 50_000_000
@@ -38,7 +39,7 @@ def test_cloud_round_trip_and_budget() -> None:
     points = rng.uniform(-30.0, 30.0, (200_000, 3))
     small = downsample_sweep(points)
     assert 1000 < len(small) <= MAX_SWEEP_POINTS
-    data = msgs.encode(pointcloud2_msg(123, small))
+    data = msgs.encode(xyz_pointcloud2(123, small))
     assert len(data) < MAX_SWEEP_POINTS * 12 + 1024
     back = pointcloud2_xyz(msgs.decode("sensor_msgs/msg/PointCloud2", data))
     np.testing.assert_allclose(back, small.astype(np.float32))

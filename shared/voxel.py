@@ -1,4 +1,5 @@
-"""Voxel-grid downsampling: one point per occupied voxel (the first seen, or the centroid)."""
+"""Voxel grids (pure numpy, for odometry, streaming and the 3D view): one point per occupied
+voxel (the first seen, or the centroid)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 
-def voxel_keys(points: FloatArray, voxel_m: float) -> IntArray:
-    """Integer voxel coordinates packed into one int64 per point (21 bits per axis)."""
-    ijk = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
+def voxel_keys(points: npt.NDArray[np.floating], voxel_m: float) -> IntArray:
+    """Integer voxel coordinates packed into one int64 per point (21 bits per axis: ±100 km at
+    10 cm; farther points share the edge voxels)."""
+    ijk = np.clip(np.floor(points / voxel_m).astype(np.int64) + (1 << 20), 0, (1 << 21) - 1)
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
 
 

@@ -111,6 +111,7 @@ class RawLogWriter:
         """Close the current chunk and push everything written so far to the file."""
         self._check_open()
         self._writer.flush()
+        self._file.flush()  # out of Python's buffer: a killed process keeps this chunk
         self._chunk_first_log_ns = None
         self._last_flush_s = time.monotonic()
 

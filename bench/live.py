@@ -6,6 +6,9 @@ the latest from sweeps whose beams were measured up to ~1 s earlier) to its rece
 150 ms, total ≤ 250 kB/s per drone).
 
 Run: ``python bench/live.py [--duration S] [--scenario NAME] [--warmup S]``.
+
+With ``--drones N --clients M``: the whole ground station instead (server and N agents as their
+own processes, M websocket clients; :mod:`bench.live_clients`), ``--duration`` defaults to 30 s.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import sys
 import tempfile
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -102,8 +106,17 @@ def main(duration_s: float, scenario: str, warmup_s: float) -> None:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--duration", type=float, help="measured s (20; 30 with --drones)")
     parser.add_argument("--warmup", type=float, default=3.0)
     parser.add_argument("--scenario", default="orbit")
+    parser.add_argument("--drones", type=int, help="server + this many agents (fleet mode)")
+    parser.add_argument("--clients", type=int, default=10, help="websocket clients (fleet mode)")
     args = parser.parse_args()
-    main(args.duration, args.scenario, args.warmup)
+    if args.drones:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from live_clients import run_fleet
+
+        duration_s = 30.0 if args.duration is None else args.duration
+        run_fleet(args.drones, args.clients, duration_s, args.warmup, args.scenario)
+    else:
+        main(20.0 if args.duration is None else args.duration, args.scenario, args.warmup)

@@ -3,8 +3,11 @@ server its own process on loopback (issue #4: the server keeps up without growin
 
 Per client and drone over the measured window: pose event rate (the server throttles to ≤ 10 Hz
 per drone per client), pose staleness (receipt wall time − ``pose.t``) p50/p95, status events
-(1 Hz per drone from the agent: none may starve) and their longest gap; the server's RSS at the
-start, peak and end of the window; and each drone's ``GET /api/drones/{id}/counters`` deltas
+(1 Hz per drone from the agent: none may starve) and their longest gap. Staleness splits at the
+event's ``last_seen`` (the server's receipt): agent→server (``last_seen − pose.t``: a sim agent
+short of CPU falls behind real time, its stamps being paced on the wall clock) and server→client
+(receipt − ``last_seen``: decode, hub, the throttle slot, websocket). Also the server's RSS at
+the start, peak and end of the window, and each drone's ``GET /api/drones/{id}/counters`` deltas
 (``superseded``: messages a newer one replaced before decoding, latest wins).
 
 Run: ``python bench/live.py --drones 3 --clients 10 [--duration S] [--warmup S]``.
@@ -55,9 +58,10 @@ def _free_port() -> int:
 
 @dataclass
 class _ClientLog:
-    """What one websocket client received: per drone (receipt s, pose.t s) and status times."""
+    """What one websocket client received: per drone (receipt, pose.t, last_seen) in epoch s
+    (``last_seen``: the server's receipt of the drone's latest message) and status times."""
 
-    poses: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    poses: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     statuses: dict[str, list[float]] = field(default_factory=dict)
     links: int = 0
     snapshot: asyncio.Event = field(default_factory=asyncio.Event)
@@ -72,7 +76,8 @@ async def _client(url: str, log: _ClientLog) -> None:
             if kind == "snapshot":
                 log.snapshot.set()
             elif kind == "pose" and event["pose"] is not None:
-                log.poses.setdefault(event["drone"], []).append((received_s, event["pose"]["t"]))
+                row = (received_s, event["pose"]["t"], event["last_seen"])
+                log.poses.setdefault(event["drone"], []).append(row)
             elif kind == "status":
                 log.statuses.setdefault(event["drone"], []).append(received_s)
             else:
@@ -217,22 +222,25 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
     print(f"{len(drone_ids)} sim drones ({scenario}) → tam server → {len(run.logs)} websocket "
           f"clients on loopback, {elapsed_s:.1f} s measured")  # fmt: skip
     print(f"{'client':>6s} {'drone':>5s} {'pose Hz':>8s} {'stale p50':>10s} {'p95 ms':>7s} "
-          f"{'max ms':>7s} {'status':>7s} {'max gap s':>10s}")  # fmt: skip
+          f"{'max ms':>7s} {'a→s p95':>8s} {'s→c p95':>8s} {'status':>7s} "
+          f"{'max gap s':>10s}")  # fmt: skip
     all_stale: list[np.ndarray] = []
     pose_hz: list[float] = []
     status_hz: list[float] = []
     for c, log in enumerate(run.logs):
         for drone in drone_ids:
-            rows = np.array([r for r in log.poses.get(drone, []) if t0 <= r[0] < t1]).reshape(-1, 2)
+            rows = np.array([r for r in log.poses.get(drone, []) if t0 <= r[0] < t1]).reshape(-1, 3)
             stale_ms = (rows[:, 0] - rows[:, 1]) * 1e3
             all_stale.append(stale_ms)
+            split_ms = (rows[:, 2] - rows[:, 1]) * 1e3, (rows[:, 0] - rows[:, 2]) * 1e3
             p50, p95, top = np.percentile(stale_ms, [50, 95, 100]) if len(rows) else (np.nan,) * 3
+            a2s, s2c = (np.percentile(x, 95) if len(rows) else np.nan for x in split_ms)
             times = np.array([t for t in log.statuses.get(drone, []) if t0 <= t < t1])
             gap_s = float(np.diff(np.concatenate([[t0], times, [t1]])).max())
             pose_hz.append(len(rows) / elapsed_s)
             status_hz.append(len(times) / elapsed_s)
             print(f"{c:6d} {drone:>5s} {pose_hz[-1]:8.1f} {p50:10.1f} {p95:7.1f} {top:7.1f} "
-                  f"{len(times):7d} {gap_s:10.2f}")  # fmt: skip
+                  f"{a2s:8.1f} {s2c:8.1f} {len(times):7d} {gap_s:10.2f}")  # fmt: skip
     print("server counters over the window (received / superseded per topic):")
     for drone in drone_ids:
         start, end = run.counters_start[drone], run.counters_end[drone]

@@ -41,6 +41,8 @@ ONLINE_TIMEOUT_S = 60.0
 SNAPSHOT_TIMEOUT_S = 10.0
 POLL_PERIOD_S = 0.2
 RSS_SAMPLE_PERIOD_S = 1.0
+RSS_PRINT_EVERY = 5
+"""Samples between the RSS values printed."""
 STOP_TIMEOUT_S = 15.0
 HTTP_TIMEOUT_S = 5.0
 STALENESS_P95_TARGET_MS = 150.0
@@ -255,6 +257,8 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
     growth_mb = rss_mb[-1] - rss_mb[0]
     print(f"server RSS: start {rss_mb[0]:.1f} MB, peak {rss_mb.max():.1f} MB, end "
           f"{rss_mb[-1]:.1f} MB ({growth_mb:+.1f} MB); exit codes {codes}")  # fmt: skip
+    series = " ".join(f"{mb:.0f}" for mb in rss_mb[::RSS_PRINT_EVERY])
+    print(f"server RSS every {RSS_PRINT_EVERY * RSS_SAMPLE_PERIOD_S:.0f} s (MB): {series}")
     stale = np.concatenate(all_stale)
     p50_all, p95_all = np.percentile(stale, [50, 95]) if len(stale) else (np.nan, np.nan)
     min_status = min(status_hz)

@@ -22,6 +22,7 @@ from server.viz import viz_extension
 from shared import msgs
 from shared.conversions import header, odometry_msg
 from shared.keys import liveliness_key, topic_key
+from shared.pointcloud import xyz_pointcloud2
 from shared.se3 import from_rotvec_translation
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
 from shared.zenoh_config import client_config
@@ -114,21 +115,7 @@ def hangar_sweep(stamp_ns: int) -> msgs.PointCloud2:
     xyz[side == 2] = np.stack([np.full(n, 10.0), u, z], axis=1)[side == 2]
     xyz[side == 3] = np.stack([np.full(n, -10.0), u, z], axis=1)[side == 3]
     xyz[side == 4] = np.stack([u, rng.uniform(-10, 10, n), np.zeros(n)], axis=1)[side == 4]
-    data = xyz.astype("<f4")
-    fields = [
-        msgs.PointField(name=name, offset=4 * i, datatype=msgs.PointField.FLOAT32, count=1)
-        for i, name in enumerate("xyz")
-    ]
-    return msgs.PointCloud2(
-        header=header(stamp_ns, "odom"),
-        height=1,
-        width=n,
-        fields=fields,
-        point_step=12,
-        row_step=12 * n,
-        data=data.tobytes(),
-        is_dense=True,
-    )
+    return xyz_pointcloud2(stamp_ns, xyz)
 
 
 class FakeDrone:

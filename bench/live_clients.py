@@ -147,10 +147,20 @@ class _Run:
     rss: list[int]
     counters_start: dict[str, dict[str, dict[str, int]]]
     counters_end: dict[str, dict[str, dict[str, int]]]
+    cpu_s: dict[str, float]
+    """CPU seconds (user + system) each process used over the window, by name."""
 
 
-async def _measure(server: _Server, drone_ids: list[str], clients: int, duration_s: float,
-                   warmup_s: float) -> _Run:  # fmt: skip
+def _cpu_s(procs: dict[str, psutil.Process]) -> dict[str, float]:
+    return {name: sum(p.cpu_times()[:2]) for name, p in procs.items()}
+
+
+async def _measure(server: _Server, agents: dict[str, subprocess.Popen[bytes]], clients: int,
+                   duration_s: float, warmup_s: float) -> _Run:  # fmt: skip
+    drone_ids = list(agents)
+    procs = {"server": psutil.Process(server.proc.pid)}
+    procs.update({d: psutil.Process(a.pid) for d, a in agents.items()})
+    procs["bench"] = psutil.Process()
     ws_url = server.url.replace("http://", "ws://", 1) + "/ws"
     logs = [_ClientLog() for _ in range(clients)]
     tasks = [asyncio.create_task(_client(ws_url, log)) for log in logs]
@@ -162,9 +172,11 @@ async def _measure(server: _Server, drone_ids: list[str], clients: int, duration
         rss: list[int] = []
         stop = asyncio.Event()
         sampler = asyncio.create_task(_sample_rss(server.proc.pid, rss, stop))
+        cpu_start = _cpu_s(procs)
         started = time.time()
         await asyncio.sleep(duration_s)
         ended = time.time()
+        cpu_end = _cpu_s(procs)
         stop.set()
         await sampler
         counters_end = await asyncio.to_thread(_counters, server.url, drone_ids)
@@ -172,7 +184,8 @@ async def _measure(server: _Server, drone_ids: list[str], clients: int, duration
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-    return _Run(logs, (started, ended), rss, counters_start, counters_end)
+    cpu_s = {name: cpu_end[name] - cpu_start[name] for name in procs}
+    return _Run(logs, (started, ended), rss, counters_start, counters_end, cpu_s)
 
 
 def _stop(procs: list[subprocess.Popen[Any]]) -> list[int | None]:
@@ -209,7 +222,8 @@ def run_fleet(drones: int, clients: int, duration_s: float, warmup_s: float, sce
                 log = (tmp / f"{drone}.log").open("wb")
                 agents.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT))
             _wait_online(server.url, drone_ids, [server.proc, *agents])
-            result = asyncio.run(_measure(server, drone_ids, clients, duration_s, warmup_s))
+            by_drone = dict(zip(drone_ids, agents, strict=True))
+            result = asyncio.run(_measure(server, by_drone, clients, duration_s, warmup_s))
         finally:
             codes = _stop([*agents, server.proc])
             server_log.close()
@@ -257,6 +271,8 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
     growth_mb = rss_mb[-1] - rss_mb[0]
     print(f"server RSS: start {rss_mb[0]:.1f} MB, peak {rss_mb.max():.1f} MB, end "
           f"{rss_mb[-1]:.1f} MB ({growth_mb:+.1f} MB); exit codes {codes}")  # fmt: skip
+    cpu = ", ".join(f"{name} {100 * s / elapsed_s:.0f} %" for name, s in run.cpu_s.items())
+    print(f"CPU over the window (100 % = one core): {cpu}")
     series = " ".join(f"{mb:.0f}" for mb in rss_mb[::RSS_PRINT_EVERY])
     print(f"server RSS every {RSS_PRINT_EVERY * RSS_SAMPLE_PERIOD_S:.0f} s (MB): {series}")
     stale = np.concatenate(all_stale)

@@ -241,6 +241,7 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
           f"{'max ms':>7s} {'a→s p95':>8s} {'s→c p95':>8s} {'status':>7s} "
           f"{'max gap s':>10s}")  # fmt: skip
     all_stale: list[np.ndarray] = []
+    all_s2c: list[np.ndarray] = []
     pose_hz: list[float] = []
     status_hz: list[float] = []
     for c, log in enumerate(run.logs):
@@ -249,6 +250,7 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
             stale_ms = (rows[:, 0] - rows[:, 1]) * 1e3
             all_stale.append(stale_ms)
             split_ms = (rows[:, 2] - rows[:, 1]) * 1e3, (rows[:, 0] - rows[:, 2]) * 1e3
+            all_s2c.append(split_ms[1])
             p50, p95, top = np.percentile(stale_ms, [50, 95, 100]) if len(rows) else (np.nan,) * 3
             a2s, s2c = (np.percentile(x, 95) if len(rows) else np.nan for x in split_ms)
             times = np.array([t for t in log.statuses.get(drone, []) if t0 <= t < t1])
@@ -277,12 +279,15 @@ def _report(run: _Run, drone_ids: list[str], scenario: str, codes: list[int | No
     print(f"server RSS every {RSS_PRINT_EVERY * RSS_SAMPLE_PERIOD_S:.0f} s (MB): {series}")
     stale = np.concatenate(all_stale)
     p50_all, p95_all = np.percentile(stale, [50, 95]) if len(stale) else (np.nan, np.nan)
+    s2c = np.concatenate(all_s2c)
+    s2c_p95 = float(np.percentile(s2c, 95)) if len(s2c) else np.nan
     min_status = min(status_hz)
     keeps_up = p95_all <= STALENESS_P95_TARGET_MS and min_status >= (
         STATUS_STARVED_FRACTION * STATUS_NOMINAL_HZ
     )
     print(f"verdict: {'keeps up' if keeps_up else 'does NOT keep up'}: pose staleness p50 "
-          f"{p50_all:.1f} ms, p95 {p95_all:.1f} ms (target ≤ {STALENESS_P95_TARGET_MS:.0f}); "
+          f"{p50_all:.1f} ms, p95 {p95_all:.1f} ms (target ≤ {STALENESS_P95_TARGET_MS:.0f}; of "
+          f"which server→client p95 {s2c_p95:.1f} ms); "
           f"pose {min(pose_hz):.1f}-{max(pose_hz):.1f} Hz per client per drone; status "
           f"{min_status:.2f}-{max(status_hz):.2f} Hz (starved below "
           f"{STATUS_STARVED_FRACTION * STATUS_NOMINAL_HZ:.1f}); RSS "

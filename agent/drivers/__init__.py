@@ -1,0 +1,1 @@
+"""Device drivers for the drone's sensors (serial protocols, reconnects, health)."""

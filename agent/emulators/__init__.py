@@ -1,0 +1,1 @@
+"""Device emulators on pseudo-terminals, fed by the hangar simulator."""

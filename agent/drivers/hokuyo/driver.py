@@ -132,6 +132,11 @@ class HokuyoDriver:
         now = time.monotonic()
         return sum(1 for t in list(self._arrivals) if now - t <= RATE_WINDOW_S) / RATE_WINDOW_S
 
+    @property
+    def native_thread_id(self) -> int | None:
+        """OS id of the reader thread (for per-thread CPU accounting)."""
+        return self._thread.native_id if self._thread is not None else None
+
     def stats(self) -> HokuyoStats:
         return HokuyoStats(
             self.state, self.rate_hz, self._scans, self._dropped, self._corrupt,

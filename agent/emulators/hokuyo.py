@@ -48,6 +48,8 @@ INTENSITY_RETURN = 2000
 SENSOR_CLOCK_MASK = (1 << 24) - 1
 SENT_KEPT = 4000
 READ_TIMEOUT_S = 0.05
+SINGLE_SCAN_WAIT_S = 0.1
+SINGLE_SCAN_POLL_S = 0.002
 
 PP_FIELDS = {
     "MODL": "UTM-30LX",
@@ -349,8 +351,8 @@ class HokuyoEmulator:
                 return self._time_adjust_cmd(line, cmd)
             if head in (b"MD", b"MS", b"ME"):
                 return self._multi_scan(line, cmd)
-            if head in (b"GD", b"GS"):
-                return self._single_scan(line, cmd)
+        if head in (b"GD", b"GS"):
+            return self._single_scan(line, cmd)
         return self._reply(line, scip.STATUS_UNDEFINED_COMMAND)
 
     def _info(self, cmd: bytes) -> dict[str, str]:
@@ -426,7 +428,13 @@ class HokuyoEmulator:
         p = self._params(cmd, multi=False)
         if isinstance(p, str):
             return self._reply(line, p)
-        if not self._laser_on or self._latest is None:
+        if not self._laser_on:
+            return self._reply(line, "10")
+        before = self._latest  # like the sensor: answer with the next scan measured
+        deadline = time.monotonic() + SINGLE_SCAN_WAIT_S
+        while self._latest is before and time.monotonic() < deadline:
+            time.sleep(SINGLE_SCAN_POLL_S)
+        if self._latest is None:
             return self._reply(line, "10")
         start, end, cluster, _, _ = p
         stamp, ranges = self._latest

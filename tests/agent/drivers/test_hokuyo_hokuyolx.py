@@ -71,12 +71,17 @@ def test_hokuyolx_reads_parameters_and_scans(laser: tuple[HokuyoEmulator, object
     assert (params["DMIN"], params["DMAX"], params["ARES"]) == (23, 60000, 1440)
     assert (params["AMIN"], params["AMAX"], params["AFRT"], params["SCAN"]) == (0, 1080, 540, 2400)
     assert lx.version()["PROT"] == "SCIP 2.0"  # type: ignore[attr-defined]
-    _, single = lx.get_dist()  # type: ignore[attr-defined]
-    assert single.shape == (1081,)
+    for _ in range(5):
+        _, single = lx.get_dist()  # type: ignore[attr-defined]
+        assert single.shape == (1081,)
+    # hokuyolx frames replies by reading until "\n\n", so two scans arriving in one TCP read
+    # break it (its limitation, not the wire's): ask for every 5th scan, 125 ms apart.
     by_stamp = {}
-    for scan, stamp, _ in lx.iter_dist(scans=10):  # type: ignore[attr-defined]
+    for scan, stamp, _ in lx.iter_dist(scans=8, skips=4):  # type: ignore[attr-defined]
         by_stamp[stamp] = scan
-    assert len(by_stamp) == 10
+    assert len(by_stamp) == 8
+    gaps_ms = np.diff(sorted(by_stamp))
+    assert np.all((gaps_ms >= 124) & (gaps_ms <= 126))
     sent = {s.sensor_ms: s.values for s in emulator.sent}
     for stamp, scan in by_stamp.items():
         np.testing.assert_array_equal(scan, sent[stamp])

@@ -119,7 +119,7 @@ def _server_extensions() -> list[Any]:
 
 def agent(args: argparse.Namespace) -> int:
     if not args.sim:
-        raise UsageError("real sensor drivers are not available yet (issue #5): use --sim")
+        return _agent_on_drivers(args)
     from agent.live.agent import run_agent_sim
 
     return run_agent_sim(
@@ -160,3 +160,37 @@ def demo(args: argparse.Namespace) -> int:
             child.wait(timeout=10)
         except subprocess.TimeoutExpired:
             child.kill()
+
+
+def _agent_on_drivers(args: argparse.Namespace) -> int:
+    from agent.live.agent import run_agent
+    from agent.live.driver_source import DriverSource
+
+    if not (args.lidar and args.motor):
+        raise UsageError("give --sim, or the real sensors: --lidar DEV --motor DEV [--fc SRC]")
+    if args.camera:
+        raise UsageError("--camera is not available yet (issue #8)")
+    source = DriverSource(args.lidar, args.motor, args.fc or "udp:127.0.0.1:14550",
+                          zero_angle_rad=args.zero_angle)  # fmt: skip
+    return run_agent(
+        source,
+        args.drone_id,
+        args.zenoh_connect,
+        Path(args.record_dir) if args.record_dir else None,
+    )
+
+
+def emulate(args: argparse.Namespace) -> int:
+    from agent.emulators.fleet import FleetSpec, run_fleet
+
+    chosen = (args.lidar, args.motor, args.fc)
+    everything = not any(chosen)  # no flag: all three
+    spec = FleetSpec(
+        lidar=args.lidar or everything,
+        motor=args.motor or everything,
+        fc=args.fc or everything,
+        scenario=args.scenario,
+        seed=args.seed,
+        motor_protocol=args.protocol,
+    )
+    return run_fleet(spec)

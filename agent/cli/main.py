@@ -8,6 +8,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from agent.cli import commands
+from agent.sim.scenarios import DEFAULT_ZERO_ANGLE_RAD
 from shared.errors import TamError
 
 EXIT_USER_ERROR = 2
@@ -54,9 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("agent", help="run the onboard agent")
     p.add_argument("--sim", action="store_true", help="use the built-in simulator as sensors")
-    p.add_argument("--lidar", metavar="DEV", help="Hokuyo serial device (issue #5)")
-    p.add_argument("--motor", metavar="DEV", help="Dynamixel serial device (issue #5)")
-    p.add_argument("--fc", metavar="SRC", help="flight controller source (issue #5)")
+    p.add_argument("--lidar", metavar="DEV", help="Hokuyo UTM-30LX serial device")
+    p.add_argument("--motor", metavar="DEV", help="Dynamixel MX-28 serial device")
+    p.add_argument(
+        "--fc",
+        metavar="SRC",
+        help="flight controller: udp:HOST:PORT (default "
+        "udp:127.0.0.1:14550) or tcp:HOST:PORT, MAVLink",
+    )
     p.add_argument("--camera", metavar="SRC", help="camera source (issue #8)")
     p.add_argument("--scenario", default="orbit", help="with --sim: the flight, looped")
     p.add_argument("--seed", type=int, default=0, help="with --sim: random seed")
@@ -68,6 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="router to connect to (default tcp/127.0.0.1:7447; repeatable)",
     )
     p.add_argument("--record-dir", help="onboard raw log folder (~/.local/share/tam/agent)")
+    p.add_argument(
+        "--zero-angle",
+        type=float,
+        default=DEFAULT_ZERO_ANGLE_RAD,
+        help="with real sensors: laser zero angle, rad (default: the simulator's; issue #7 "
+        "calibrates it)",
+    )
     p.set_defaults(handler=commands.agent)
 
     p = sub.add_parser("server", help="run the ground station server")
@@ -116,11 +129,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=["wall", "motion", "auto"], default="auto")
     p.set_defaults(handler=_not_available(7))
 
-    p = sub.add_parser("emulate", help="device emulators on pseudo-terminals")
-    p.add_argument("--lidar", action="store_true")
-    p.add_argument("--motor", action="store_true")
-    p.add_argument("--fc", action="store_true")
-    p.set_defaults(handler=_not_available(5))
+    p = sub.add_parser(
+        "emulate", help="device emulators fed by the simulator (all three without flags)"
+    )
+    p.add_argument("--lidar", action="store_true", help="Hokuyo on /tmp/ttyURG")
+    p.add_argument("--motor", action="store_true", help="Dynamixel on /tmp/ttyDXL")
+    p.add_argument("--fc", action="store_true", help="MAVLink FC to udp:127.0.0.1:14550")
+    p.add_argument("--scenario", default="orbit")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=1, help="servo protocol")
+    p.set_defaults(handler=commands.emulate)
     return parser
 
 

@@ -146,8 +146,11 @@ class HokuyoEmulator:
         loop_s: float | None = None,
         clock_start_ms: int = 0,
         clock_drift_ppm: float = 0.0,
+        start_ns: int | None = None,
     ) -> None:
         self.link_path = link_path
+        self._start_ns = start_ns
+        """Wall time of simulation time 0 (share it with the servo and FC emulators); None: now."""
         self._scenario, self._seed, self._loop_s = scenario, seed, loop_s
         self._clock_start_ms = clock_start_ms
         self._clock_rate = 1.0 + clock_drift_ppm * 1e-6
@@ -178,6 +181,8 @@ class HokuyoEmulator:
             _cached_scans(self._scenario, self._seed, self._loop_s)
         self._pty = PtyDevice(self.link_path)
         self._wall0 = self._timer_zero = time.time()
+        if self._start_ns is not None:
+            self._wall0 = self._start_ns / 1e9
         for target in (self._serve, self._pace):
             t = threading.Thread(target=target, name=f"hokuyo-emu-{target.__name__}", daemon=True)
             t.start()

@@ -185,8 +185,23 @@ def run_agent_sim(
     """``tam agent --sim``: the simulated drone, looping ``scenario``, until SIGINT/SIGTERM."""
     try:
         source = SimSource(scenario, seed, loop=True)
-        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config)
     except (SimError, LiveError) as exc:
+        logger.error("%s", exc)
+        return 2
+    return run_agent(source, drone_id, zenoh_connect, record_dir, config)
+
+
+def run_agent(
+    source: SensorSource,
+    drone_id: str,
+    zenoh_connect: list[str] | None,
+    record_dir: Path | None = DEFAULT_RECORD_DIR,
+    config: TamConfig | None = None,
+) -> int:
+    """Run the agent on ``source`` until SIGINT/SIGTERM (or the source ends)."""
+    try:
+        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config)
+    except LiveError as exc:
         logger.error("%s", exc)
         return 2
 

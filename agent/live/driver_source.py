@@ -1,0 +1,97 @@
+"""The real sensors as the live agent's :class:`~agent.live.sources.SensorSource`: the Hokuyo,
+Dynamixel and flight-controller drivers (issue #5), each on its own thread, merged into one
+stream of ``(topic, message)`` for the pipeline and the onboard recorder."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import queue
+import time
+from collections.abc import Iterator, Mapping
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.drivers.dynamixel import DynamixelDriver
+from agent.drivers.flight_controller import open_flight_controller
+from agent.drivers.hokuyo.driver import HokuyoDriver
+from agent.sim.laser_geometry import T_BASE_LASER_MOUNT
+from shared import conversions as conv
+from shared import msgs
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+
+logger = logging.getLogger(__name__)
+
+QUEUE_SIZE = 4000
+"""Messages buffered between the driver threads and the agent (~10 s at full rate)."""
+_POLL_S = 0.2
+_CLOSED = object()
+
+
+class DriverSource:
+    """``--lidar DEV --motor DEV --fc SRC``: every driver message, in arrival order."""
+
+    def __init__(
+        self,
+        lidar: str,
+        motor: str,
+        fc: str,
+        zero_angle_rad: float,
+        calibration_source: str = "configuration",
+        T_base_mount: npt.NDArray[np.float64] = T_BASE_LASER_MOUNT,
+    ) -> None:
+        self.zero_angle_rad = zero_angle_rad
+        self.calibration_source = calibration_source
+        self.T_base_mount = T_base_mount
+        self._queue: queue.Queue[object] = queue.Queue(QUEUE_SIZE)
+        self.dropped = 0
+        self.laser = HokuyoDriver(lidar, lambda m: self._put(TOPIC_SCAN, m))
+        self.servo = DynamixelDriver(motor, lambda m: self._put(TOPIC_JOINT_STATES, m))
+        self.fc = open_flight_controller(fc, lambda m: self._put(TOPIC_FC_ODOMETRY, m))
+        self._closed = False
+
+    def _put(self, topic: str, msg: msgs.Message) -> None:
+        try:
+            self._queue.put_nowait((topic, msg))
+        except queue.Full:
+            self.dropped += 1
+
+    def __iter__(self) -> Iterator[tuple[str, msgs.Message]]:
+        yield TOPIC_TF_STATIC, conv.tf_static_msg(time.time_ns(), self.T_base_mount)
+        self.laser.start()
+        self.servo.start()
+        self.fc.start()
+        try:
+            while not self._closed:
+                try:
+                    item = self._queue.get(timeout=_POLL_S)
+                except queue.Empty:
+                    continue
+                if item is _CLOSED:
+                    return
+                yield item  # type: ignore[misc]
+        finally:
+            self._stop_drivers()
+
+    def _stop_drivers(self) -> None:
+        for stop in (self.laser.stop, self.servo.close, self.fc.close):
+            try:
+                stop()
+            except Exception:  # a driver failing to stop must not keep the others running
+                logger.exception("stopping a driver failed")
+
+    def close(self) -> None:
+        self._closed = True
+        with contextlib.suppress(queue.Full):
+            self._queue.put_nowait(_CLOSED)
+
+    def error_counts(self) -> Mapping[str, int]:
+        laser = self.laser.stats()
+        servo = self.servo.health()
+        return {
+            "laser_dropped": laser.dropped,
+            "laser_corrupt": laser.corrupt,
+            "servo_corrupt": servo.errors.get("corrupt", 0) + servo.errors.get("timeout", 0),
+            "source_dropped": self.dropped,
+        }

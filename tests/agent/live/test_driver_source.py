@@ -1,0 +1,61 @@
+"""The real drivers read one emulated flight (``tam emulate``) as the agent's sensor source."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from agent.emulators.fleet import FleetSpec, running_emulators
+from agent.live.driver_source import DriverSource
+from shared import msgs
+from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+
+READ_S = 4.0
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_drivers_stream_the_emulated_flight(tmp_path: Path) -> None:
+    port = _free_udp_port()
+    spec = FleetSpec(
+        lidar_link=str(tmp_path / "ttyURG"),
+        motor_link=str(tmp_path / "ttyDXL"),
+        fc_target=("127.0.0.1", port),
+    )
+    with running_emulators(spec):
+        source = DriverSource(
+            spec.lidar_link, spec.motor_link, f"udp:127.0.0.1:{port}", zero_angle_rad=0.0375
+        )
+        counts: Counter[str] = Counter()
+        first: dict[str, float] = {}
+        scans: list[msgs.LaserScan] = []
+        timer = threading.Timer(READ_S + 3.0, source.close)  # bounded even if a driver hangs
+        timer.start()
+        try:
+            for topic, msg in source:
+                counts[topic] += 1
+                first.setdefault(topic, time.monotonic())
+                if isinstance(msg, msgs.LaserScan):
+                    scans.append(msg)
+                if TOPIC_SCAN in first and time.monotonic() - first[TOPIC_SCAN] > READ_S:
+                    source.close()
+        finally:
+            timer.cancel()
+            source.close()
+    assert counts[TOPIC_TF_STATIC] == 1
+    assert 35 * READ_S < counts[TOPIC_SCAN] < 45 * READ_S
+    assert counts[TOPIC_JOINT_STATES] > 100 * READ_S
+    assert counts[TOPIC_FC_ODOMETRY] > 80 * READ_S
+    assert all(len(s.ranges) == 1081 for s in scans)
+    finite = np.concatenate([s.ranges[np.isfinite(s.ranges)] for s in scans])
+    assert finite.size > 0.5 * 1081 * len(scans) and finite.max() <= 30.0
+    assert source.error_counts()["laser_corrupt"] == 0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from drivers_servo import measure_servo_driver_cpu  # beside this script (python bench/drivers.py)
 
 from agent.drivers.hokuyo.driver import HokuyoDriver
 from agent.emulators.hokuyo import HokuyoEmulator
@@ -85,9 +86,24 @@ def bench_laser(seconds: float) -> DriverResult:
     )
 
 
+def bench_servo(seconds: float, protocol: int) -> DriverResult:
+    """The MX-28 driver's bus thread at 150 Hz against the emulator (latency not measured)."""
+    r = measure_servo_driver_cpu(seconds, protocol=protocol)
+    nan = float("nan")
+    return DriverResult(
+        name=f"dynamixel MX-28 p{protocol}",
+        rate_hz=r["rate_hz"],
+        cpu_percent=r["cpu_percent"],
+        latency_p50_ms=nan,
+        latency_p95_ms=nan,
+        beam0_latency_p50_ms=nan,
+        errors=int(r["errors"]),
+    )
+
+
 def run(seconds: float) -> list[DriverResult]:
-    """Every driver's row. The servo driver's ``bench_servo(seconds)`` goes here too."""
-    return [bench_laser(seconds)]
+    """Every driver's row: the laser and the servo (protocol 1.0 and 2.0)."""
+    return [bench_laser(seconds), bench_servo(seconds, 1), bench_servo(seconds, 2)]
 
 
 def format_table(results: list[DriverResult]) -> str:
@@ -100,8 +116,11 @@ def format_table(results: list[DriverResult]) -> str:
         f"{r.latency_p95_ms:11.2f} {r.beam0_latency_p50_ms:13.2f} {r.errors:7d}"
         for r in results
     ]
-    total = sum(r.cpu_percent for r in results)
-    return "\n".join([head, *rows, f"{'total CPU %':<18} {'':>8} {total:7.2f}  (target < 10)"])
+    # laser + one servo (a drone has one of the two protocols)
+    total = results[0].cpu_percent + max(r.cpu_percent for r in results[1:])
+    return "\n".join(
+        [head, *rows, f"{'laser+servo CPU %':<18} {'':>8} {total:7.2f}  (target < 10)"]
+    )
 
 
 def main() -> None:

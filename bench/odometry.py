@@ -180,9 +180,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     parser.add_argument("--out", type=Path, default=Path("bench/results/odometry.md"))
+    parser.add_argument("--core", type=int, default=0, help="CPU core to pin to")
+    parser.add_argument("--no-e2e", action="store_true", help="skip the end-to-end timing")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {0})
+        os.sched_setaffinity(0, {args.core})
     rows: list[Row] = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -190,10 +192,17 @@ def main() -> None:
             for seed in args.seeds:
                 raw = tmp / f"{scenario}-{seed}.mcap"
                 write_sim_log(scenario, args.duration, seed, raw, progress=False)
-                rows.extend(run_one(raw, scenario, seed))
+                new = run_one(raw, scenario, seed)
+                rows.extend(new)
                 raw.unlink()
-                print(f"done {scenario} seed {seed}", flush=True)
-        log_s, wall_s = _end_to_end(tmp)
+                for r in new:  # as they come: a long run that is cut keeps what it measured
+                    print(
+                        f"{r.scenario} seed {r.seed} {r.method}: APE {r.ape_m:.3f} m "
+                        f"(origin {r.ape_origin_m:.3f}), RPE {r.rpe_m:.4f} m {r.rpe_deg:.3f} deg, "
+                        f"{r.ms_per_sweep:.1f} ms/sweep",
+                        flush=True,
+                    )
+        log_s, wall_s = (float("nan"), float("nan")) if args.no_e2e else _end_to_end(tmp)
     table = _table(rows)
     per_run = "\n".join(
         f"| {r.scenario} | {r.seed} | {r.method} | {r.ape_m:.3f} | {r.rpe_m:.4f} "

@@ -6,6 +6,7 @@ and the ``playwright`` Python package (its own browser downloads are never used)
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +27,8 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
+README_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
+"""Refreshed only with TAM_UPDATE_SCREENSHOT=1; otherwise the screenshot goes to a temp folder."""
 VIEWPORT = ViewportSize(width=1400, height=820)
 UI_TIMEOUT_MS = 15_000
 VISER_CLIENT_TIMEOUT_S = 20.0
@@ -46,7 +48,7 @@ def page() -> Iterator[Page]:
 
 
 def test_page_shows_live_drone_and_3d_view(
-    page: Page, live_server: LiveServer, fake_drone: FakeDrone
+    page: Page, live_server: LiveServer, fake_drone: FakeDrone, tmp_path: Path
 ) -> None:
     page.goto(live_server.base_url + "/")
     card = page.locator(f'article.drone[data-drone="{DRONE_ID}"]')
@@ -89,9 +91,9 @@ def test_page_shows_live_drone_and_3d_view(
     if notice.count():
         notice.locator("button").first.click()
     page.wait_for_timeout(2000)  # let the scene draw the drone and the sweep for the picture
-    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
-    assert SCREENSHOT.stat().st_size > 10_000
+    shot = README_SCREENSHOT if os.environ.get("TAM_UPDATE_SCREENSHOT") else tmp_path / "ui.png"
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000
 
 
 def test_banner_when_drone_link_drops(

@@ -112,6 +112,7 @@ class LiveAgent:
             self.pipeline.latest_health,
             counters,
             load,
+            driver_states=self.source.driver_states(),
         )
 
     def _status_loop(self) -> None:

@@ -95,3 +95,10 @@ class DriverSource:
             "servo_corrupt": servo.errors.get("corrupt", 0) + servo.errors.get("timeout", 0),
             "source_dropped": self.dropped,
         }
+
+    def driver_states(self) -> Mapping[str, str]:
+        return {
+            "laser": self.laser.state,
+            "servo": self.servo.health().state,
+            "fc": self.fc.health().state,
+        }

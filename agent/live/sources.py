@@ -51,6 +51,10 @@ class SensorSource(Protocol):
     def error_counts(self) -> Mapping[str, int]:
         """Driver error counters, e.g. ``{"laser_corrupt": 0, "laser_dropped": 0}``."""
 
+    def driver_states(self) -> Mapping[str, str]:
+        """Each driver's state by sensor (``laser``, ``servo``, ``fc``), e.g. ``"streaming"``,
+        ``"unplugged"``; empty for sources without drivers."""
+
 
 def release_ns(event: SimEvent) -> int:
     """Wall-clock time at which a real sensor would deliver ``event``."""
@@ -93,6 +97,9 @@ class SimSource:
         return self.simulator.start_ns
 
     def error_counts(self) -> Mapping[str, int]:
+        return {}
+
+    def driver_states(self) -> Mapping[str, str]:
         return {}
 
     def close(self) -> None:

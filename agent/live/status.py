@@ -35,6 +35,9 @@ STALE_AFTER_S = 0.5
 """A sensor silent this long is ERROR (with the 1 Hz status: shown within 1.5 s, DESIGN §7)."""
 SERVO_DEVIATION_WARN_PCT = 5.0
 
+NORMAL_DRIVER_STATES = frozenset({"streaming", "ok"})
+"""Driver states in which a sensor is healthy (Hokuyo ``streaming``; servo and FC ``ok``)."""
+
 OK, WARN, ERROR = (
     msgs.DiagnosticStatus.OK,
     msgs.DiagnosticStatus.WARN,
@@ -99,7 +102,11 @@ def build_status(
     health: SweepHealth | None,
     counters: AgentCounters,
     load: SystemLoad,
+    driver_states: Mapping[str, str] | None = None,
 ) -> msgs.DiagnosticArray:
+    """``driver_states`` (real sensors): each driver's own state, added as a ``driver`` value and
+    to the message when the driver is not in its normal state."""
+    states = driver_states or {}
     laser_hz, laser_age = _rate_age(monitor, TOPIC_SCAN, stamp_ns)
     level, text = _rate_level(laser_hz, NOMINAL_LASER_HZ, laser_age)
     laser = _status(
@@ -132,6 +139,13 @@ def build_status(
         publish_errors=counters.publish_errors, record_errors=counters.record_errors,
         record_dropped=counters.record_dropped, recording=counters.recording,
     )  # fmt: skip
+    for entry in (laser, servo, fc):
+        state = states.get(entry.name)
+        if state is not None:
+            entry.values.append(msgs.KeyValue(key="driver", value=state))
+            if state not in NORMAL_DRIVER_STATES:
+                entry.message = f"{entry.message} (driver {state})"
+                entry.level = max(entry.level, WARN)
     return msgs.DiagnosticArray(
         header=conv.header(stamp_ns, ""), status=[laser, servo, fc, imu, odometry, system]
     )

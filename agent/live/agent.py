@@ -11,6 +11,7 @@ import logging
 import signal
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from types import FrameType
 
@@ -112,7 +113,7 @@ class LiveAgent:
             self.pipeline.latest_health,
             counters,
             load,
-            driver_states=self.source.driver_states(),
+            driver_states=_driver_states(self.source),
         )
 
     def _status_loop(self) -> None:
@@ -173,6 +174,13 @@ class LiveAgent:
         if self.recorder is not None:
             self.recorder.close()
         logger.info("agent %s stopped after %d messages", self.drone_id, self.messages)
+
+
+def _driver_states(source: SensorSource) -> Mapping[str, str]:
+    """The source's driver states; a source written before ``driver_states`` existed has none
+    (status must never fail because of it)."""
+    states = getattr(source, "driver_states", None)
+    return states() if callable(states) else {}
 
 
 def run_agent_sim(

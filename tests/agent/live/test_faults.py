@@ -39,6 +39,9 @@ class UnpluggableLaser:
     def close(self) -> None:
         self.inner.close()
 
+    def driver_states(self) -> Mapping[str, str]:
+        return self.inner.driver_states()
+
     def error_counts(self) -> Mapping[str, int]:
         return {}
 

@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from agent.drivers import mavlink_frames as frames
 from agent.sim.samples import FcSample
 from agent.sim.simulator import HangarSimulator
+from agent.worker import Worker
 from shared import conversions, msgs
 from shared.errors import TamError
 
@@ -117,23 +118,15 @@ class _Monitor:
             return FcHealth(state, rate, dict(self.errors), age, hb_age)
 
 
-class SimFlightController:
+class SimFlightController(Worker):
     """The simulator's RO (``FcSample``) released when the wall clock reaches each stamp."""
 
     def __init__(self, simulator: HangarSimulator, sink: OdometrySink, duration_s: float) -> None:
         self._simulator, self._duration_s = simulator, duration_s
         self._monitor = _Monitor(sink)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="fc-sim", daemon=True)
+        self._init_worker("fc-sim")
 
-    def start(self) -> SimFlightController:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+    def _after_stop(self) -> None:
         self._monitor.stopped = True
 
     def health(self) -> FcHealth:
@@ -169,7 +162,7 @@ class FcClock:
         return fc_ns + offset
 
 
-class MavlinkFlightController:
+class MavlinkFlightController(Worker):
     """Reads MAVLink from UDP (listening) or TCP (connecting) on one thread."""
 
     def __init__(self, transport: str, host: str, port: int, sink: OdometrySink) -> None:
@@ -180,22 +173,14 @@ class MavlinkFlightController:
         self._mav.robust_parsing = True
         self._attitude: Any = None
         self._odometry_ns = 0
-        self._stop = threading.Event()
+        self._init_worker("fc-mavlink")
         self._sock: socket.socket | None = None
         if transport == "udp":  # bind now, so datagrams sent right after start() are kept
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.bind(self.address)
             self._sock.settimeout(RECV_TIMEOUT_S)
-        self._thread = threading.Thread(target=self._run, name="fc-mavlink", daemon=True)
 
-    def start(self) -> MavlinkFlightController:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+    def _after_stop(self) -> None:
         if self._sock is not None:
             self._sock.close()
         self._monitor.stopped = True

@@ -27,6 +27,7 @@ import numpy as np
 
 from agent.emulators.pty import PtyDevice
 from agent.sim.servo import ENCODER_TICK_RAD, NOMINAL_SPEED_RAD_S, ServoModel
+from agent.worker import Worker
 
 logger = logging.getLogger(__name__)
 
@@ -115,7 +116,7 @@ class DxlFaults:
     overheated: bool = False
 
 
-class DynamixelEmulator:
+class DynamixelEmulator(Worker):
     """One MX-28 on a pty at ``link_path``; serves in a thread after :meth:`start`."""
 
     def __init__(
@@ -142,8 +143,7 @@ class DynamixelEmulator:
         self._init_table()
         self._anchor_s, self._anchor_rad, self._gain = 0.0, self._model_angle(0.0), 0.0
         self._pty = PtyDevice(link_path)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, name="dxl-emulator", daemon=True)
+        self._init_worker("dxl-emulator")
 
     def _init_table(self) -> None:
         t = self._table
@@ -162,21 +162,11 @@ class DynamixelEmulator:
     def link_path(self) -> str:
         return self._pty.link_path
 
-    def start(self) -> DynamixelEmulator:
-        self._thread.start()
-        return self
+    def _run(self) -> None:
+        self._serve()
 
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+    def _after_stop(self) -> None:
         self._pty.close()
-
-    def __enter__(self) -> DynamixelEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def unplug(self) -> None:
         """Pull the cable: the pty closes and its symlink disappears."""

@@ -24,6 +24,7 @@ from agent.drivers import mavlink_frames as frames
 from agent.sim.runner import scenario_by_name
 from agent.sim.samples import FcSample
 from agent.sim.simulator import HangarSimulator
+from agent.worker import Worker
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ def simulator_fc_samples(simulator: HangarSimulator, duration_s: float) -> Itera
             yield event
 
 
-class MavlinkFcEmulator:
+class MavlinkFcEmulator(Worker):
     """Sends ``samples`` (in stamp order, epoch ns) to ``target`` in real time on a thread."""
 
     def __init__(
@@ -64,24 +65,10 @@ class MavlinkFcEmulator:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._boot_ns = time.time_ns()
         self._next_heartbeat_ns = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="fc-emulator", daemon=True)
+        self._init_worker("fc-emulator")
 
-    def start(self) -> MavlinkFcEmulator:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+    def _after_stop(self) -> None:
         self._sock.close()
-
-    def __enter__(self) -> MavlinkFcEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _run(self) -> None:
         for sample in self._samples:

@@ -17,6 +17,7 @@ from types import FrameType
 
 import psutil
 
+from agent.live.commands import info_handler
 from agent.live.errors import LiveError
 from agent.live.monitor import SensorMonitor
 from agent.live.pipeline import LivePipeline, PoseEstimate
@@ -33,6 +34,8 @@ from shared.topics import TOPIC_FC_ODOMETRY
 logger = logging.getLogger(__name__)
 
 STATUS_PERIOD_S = 1.0
+STATUS_JOIN_TIMEOUT_S = 5.0
+"""A status tick stuck in a publish must not hold the shutdown forever."""
 BYTES_PER_MB = 1 << 20
 
 
@@ -55,6 +58,15 @@ class LiveAgent:
         self.config = config or TamConfig()
         self.monitor = SensorMonitor()
         self.publisher = ZenohPublisher(self.drone_id, connect)
+        self.publisher.add_command(
+            "info",
+            info_handler(
+                self.drone_id,
+                lambda: self.source.zero_angle_rad,
+                lambda: self.source.calibration_source,
+                self.config.to_yaml(),
+            ),
+        )
         self.pipeline = LivePipeline(
             self.config,
             source.zero_angle_rad,
@@ -168,7 +180,7 @@ class LiveAgent:
         self._stop.set()
         self.source.close()
         if self._status_thread.is_alive():
-            self._status_thread.join()
+            self._status_thread.join(STATUS_JOIN_TIMEOUT_S)
         self.pipeline.stop()
         self.publisher.close()
         if self.recorder is not None:

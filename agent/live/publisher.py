@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from agent.live.cloud import downsample_sweep
+from agent.live.commands import CommandCounters, CommandHandler, answer
 from agent.live.pipeline import PoseEstimate
 from agent.odometry.tracker import SweepResult
 from shared import conversions as conv
@@ -76,6 +77,9 @@ class ZenohPublisher:
         self._session: zenoh.Session | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._token: zenoh.LivelinessToken | None = None
+        self._commands: dict[str, CommandHandler] = {}
+        self._queryables: list[zenoh.Queryable[None]] = []
+        self.command_counters = CommandCounters()
         self._closed = threading.Event()
         self._connected = threading.Event()
         self._thread = threading.Thread(target=self._connect_loop, name="tam-zenoh", daemon=True)
@@ -93,6 +97,14 @@ class ZenohPublisher:
 
     def wait_connected(self, timeout_s: float) -> bool:
         return self._connected.wait(timeout_s)
+
+    def add_command(self, command: str, handler: CommandHandler) -> None:
+        """Serve ``tam/<id>/cmd/<command>`` with ``handler`` (see :mod:`agent.live.commands`);
+        call before :meth:`start`."""
+        keys.command_key(self.drone_id, command)  # validates
+        if self._thread.is_alive():
+            raise RuntimeError("add commands before start()")
+        self._commands[command] = handler
 
     def start(self) -> None:
         self._thread.start()
@@ -116,6 +128,10 @@ class ZenohPublisher:
                         t: session.declare_publisher(keys.topic_key(self.drone_id, t))
                         for t in PUBLISHED_TOPICS
                     }
+                    self._queryables = [
+                        self._declare_command(session, command, handler)
+                        for command, handler in self._commands.items()
+                    ]
                     self._token = session.liveliness().declare_token(
                         keys.liveliness_key(self.drone_id)
                     )
@@ -127,6 +143,15 @@ class ZenohPublisher:
             logger.info("Zenoh session open (%s)", self.connect)
             self._connected.set()
             return
+
+    def _declare_command(
+        self, session: zenoh.Session, command: str, handler: CommandHandler
+    ) -> zenoh.Queryable[None]:
+        counters = self.command_counters
+        return session.declare_queryable(
+            keys.command_key(self.drone_id, command),
+            lambda query: answer(command, handler, query, counters),
+        )
 
     def put(self, topic: str, msg: msgs.Message) -> bool:
         """Encode and publish on ``tam/<id><topic>``; False (counted) if it did not go out."""
@@ -193,8 +218,11 @@ class ZenohPublisher:
         with self._lock:
             session, self._session = self._session, None
             token, self._token = self._token, None
+            queryables, self._queryables = self._queryables, []
             self._publishers = {}
         try:
+            for queryable in queryables:
+                queryable.undeclare()
             if token is not None:
                 token.undeclare()
             if session is not None:

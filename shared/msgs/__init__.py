@@ -38,7 +38,7 @@ from shared.msgs.nav import Odometry, TFMessage
 from shared.msgs.schema import schema_text, type_name
 from shared.msgs.sensor import CompressedImage, Imu, JointState, LaserScan, PointCloud2, PointField
 from shared.msgs.spec import REGISTRY, Message
-from shared.msgs.std import Header, Time
+from shared.msgs.std import Header, String, Time
 
 #: Every supported type by full ROS 2 name, e.g. ``"sensor_msgs/msg/LaserScan"``.
 MESSAGE_TYPES: dict[str, type] = {name: spec.cls for name, spec in REGISTRY.items()}
@@ -65,6 +65,7 @@ __all__ = [
     "PoseStamped",
     "PoseWithCovariance",
     "Quaternion",
+    "String",
     "TFMessage",
     "Time",
     "Transform",

@@ -32,3 +32,11 @@ class Time(Message):
 class Header(Message):
     stamp: Time = field(default_factory=Time)
     frame_id: str = ""
+
+
+@message("std_msgs/msg/String", "string data")
+@dataclass(slots=True, eq=False)
+class String(Message):
+    """A UTF-8 text (e.g. the JSON of an inspection image's tag on ``/tam/image_tag``)."""
+
+    data: str = ""

@@ -1,0 +1,159 @@
+"""The inspection camera: pinhole intrinsics, the ``base_link`` → camera mount, projection.
+
+Conventions (written once, here):
+
+- Camera frame ``camera_optical`` is the **OpenCV** optical frame: x right, y down, z forward
+  (the direction the camera looks). ``T_base_camera`` maps camera coordinates into ``base_link``
+  (REP-103: x forward, y left, z up); ``T_odom_camera = T_odom_base · T_base_camera``.
+- Pixel coordinates ``(u, v)``: u to the right, v down, **(0, 0) is the top-left corner of the
+  top-left pixel**, so the centre of pixel (col, row) is (col + 0.5, row + 0.5) — the COLMAP and
+  nerfstudio convention (OpenCV puts pixel centres on integers: half a pixel of difference).
+- OpenGL / nerfstudio cameras look down −z with y up:
+  ``T_world_gl = T_world_cv · OPENCV_TO_OPENGL``.
+- A capture's sequence number travels in ``header.frame_id`` as ``"camera_optical#<seq>"``
+  (:func:`camera_frame_id` / :func:`parse_camera_frame_id`): ROS 2 headers have no ``seq``, and a
+  side message could be lost or reordered apart from its image.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from shared import se3
+from shared.errors import TamError
+
+FloatArray = npt.NDArray[np.float64]
+
+CAMERA_FRAME = "camera_optical"
+SEQUENCE_SEPARATOR = "#"
+DEFAULT_WIDTH_PX = 640
+DEFAULT_HEIGHT_PX = 480
+DEFAULT_HFOV_DEG = 70.0
+DEFAULT_MOUNT_XYZ_M = (0.15, 0.0, -0.05)
+"""Camera position in ``base_link``: 15 cm ahead of the centre, 5 cm below."""
+DEFAULT_PITCH_DOWN_DEG = 10.0
+"""Gimbal pitch below the horizon (positive looks down)."""
+
+R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+"""Rotation optical → ``base_link`` at zero pitch: optical z = base x, x = −base y, y = −base z."""
+OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
+"""Right-multiply a camera-to-world pose by this to flip y and z (OpenCV ↔ OpenGL, involution)."""
+
+
+class CameraError(TamError, ValueError):
+    """Invalid camera parameters or frame id."""
+
+
+@dataclass(frozen=True, slots=True)
+class PinholeIntrinsics:
+    """Pinhole intrinsics: image size (px) and focal lengths / principal point (px)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or not (self.fx > 0 and self.fy > 0):
+            raise CameraError(f"bad intrinsics: {self}")
+
+    @classmethod
+    def from_hfov(
+        cls,
+        width: int = DEFAULT_WIDTH_PX,
+        height: int = DEFAULT_HEIGHT_PX,
+        hfov_deg: float = DEFAULT_HFOV_DEG,
+    ) -> PinholeIntrinsics:
+        """Square pixels, centred principal point, horizontal field of view ``hfov_deg``."""
+        if not 0.0 < hfov_deg < 180.0:
+            raise CameraError(f"horizontal field of view must be in (0, 180) deg, got {hfov_deg}")
+        f = width / 2.0 / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width, height, f, f, width / 2.0, height / 2.0)
+
+    @property
+    def K(self) -> FloatArray:
+        """The 3×3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PinholeIntrinsics:
+        return cls(
+            int(data["width"]),
+            int(data["height"]),
+            float(data["fx"]),
+            float(data["fy"]),
+            float(data["cx"]),
+            float(data["cy"]),
+        )
+
+
+def camera_mount(
+    translation_xyz_m: tuple[float, float, float] = DEFAULT_MOUNT_XYZ_M,
+    pitch_down_rad: float = math.radians(DEFAULT_PITCH_DOWN_DEG),
+    yaw_left_rad: float = 0.0,
+) -> FloatArray:
+    """``T_base_camera`` of a camera on a gimbal: yaw (left positive) then pitch (down positive)
+    of a forward-looking optical frame, at ``translation_xyz_m`` in ``base_link``."""
+    cy_, sy_ = math.cos(yaw_left_rad), math.sin(yaw_left_rad)
+    cp, sp = math.cos(pitch_down_rad), math.sin(pitch_down_rad)
+    R_yaw = np.array([[cy_, -sy_, 0.0], [sy_, cy_, 0.0], [0.0, 0.0, 1.0]])
+    R_pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])  # +rot about y: x down
+    return se3.from_rotation_translation(R_yaw @ R_pitch @ R_BASE_OPTICAL, translation_xyz_m)
+
+
+def pixel_rays(intrinsics: PinholeIntrinsics) -> FloatArray:
+    """Unit ray directions in the camera frame through every pixel centre, row-major (H·W, 3)."""
+    cols = np.arange(intrinsics.width, dtype=np.float64) + 0.5
+    rows = np.arange(intrinsics.height, dtype=np.float64) + 0.5
+    u, v = np.meshgrid(cols, rows)
+    d = np.stack(
+        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u)],
+        axis=-1,
+    ).reshape(-1, 3)
+    return np.asarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+
+
+def project(
+    intrinsics: PinholeIntrinsics, T_world_camera: npt.ArrayLike, points_world: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Pixel coordinates (N, 2) and depth along the optical axis (N,) m of world points (N, 3);
+    points behind the camera get NaN pixels."""
+    p_cam = se3.transform_points(se3.invert(T_world_camera), np.atleast_2d(points_world))
+    z = p_cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intrinsics.fx * p_cam[:, 0] / z + intrinsics.cx
+        v = intrinsics.fy * p_cam[:, 1] / z + intrinsics.cy
+    uv = np.stack([u, v], axis=1)
+    uv[~(z > 0.0)] = np.nan
+    return uv, z
+
+
+def opencv_to_opengl(T_world_cv: npt.ArrayLike) -> FloatArray:
+    """Camera-to-world pose of an OpenCV camera → the same camera in the OpenGL convention (and
+    back: the flip is its own inverse)."""
+    return se3.compose(T_world_cv, OPENCV_TO_OPENGL)
+
+
+def camera_frame_id(sequence: int, frame: str = CAMERA_FRAME) -> str:
+    """``header.frame_id`` carrying the capture's sequence number, e.g. ``camera_optical#42``."""
+    if sequence < 0:
+        raise CameraError(f"sequence numbers are non-negative, got {sequence}")
+    return f"{frame}{SEQUENCE_SEPARATOR}{sequence}"
+
+
+def parse_camera_frame_id(frame_id: str) -> tuple[str, int | None]:
+    """``(frame, sequence)`` from a frame id; ``sequence`` is None if it carries none."""
+    frame, sep, tail = frame_id.rpartition(SEQUENCE_SEPARATOR)
+    if not sep or not tail.isdigit() or len(tail) > 18:
+        return frame_id, None
+    return frame, int(tail)

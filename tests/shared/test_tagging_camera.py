@@ -1,0 +1,51 @@
+"""The camera model used by tagging: mount direction, projection, frame ids."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shared import camera, se3
+
+
+def test_default_mount_looks_forward_and_slightly_down() -> None:
+    T_base_camera = camera.camera_mount()
+    optical_axis_base = T_base_camera[:3, :3] @ [0.0, 0.0, 1.0]
+    assert optical_axis_base[0] > 0.95  # forward
+    assert optical_axis_base[2] == pytest.approx(-math.sin(math.radians(10.0)))  # down
+    image_down_base = T_base_camera[:3, :3] @ [0.0, 1.0, 0.0]
+    assert image_down_base[2] < -0.95
+    image_right_base = T_base_camera[:3, :3] @ [1.0, 0.0, 0.0]
+    assert image_right_base[1] == pytest.approx(-1.0)  # right is −y (y is left)
+
+
+def test_pixel_rays_project_back_to_their_pixel_centres() -> None:
+    intrinsics = camera.PinholeIntrinsics(8, 6, 5.0, 6.0, 4.2, 2.9)
+    T_world_camera = se3.from_rotvec_translation([0.3, -0.2, 1.0], [1.0, 2.0, 3.0])
+    rays_world = camera.pixel_rays(intrinsics) @ T_world_camera[:3, :3].T
+    points = T_world_camera[:3, 3] + 7.0 * rays_world
+    uv, depth = camera.project(intrinsics, T_world_camera, points)
+    cols, rows = np.meshgrid(np.arange(8) + 0.5, np.arange(6) + 0.5)
+    np.testing.assert_allclose(uv, np.stack([cols.ravel(), rows.ravel()], axis=1), atol=1e-9)
+    assert np.all(depth > 0)
+    behind, _ = camera.project(intrinsics, T_world_camera, T_world_camera[:3, 3] - rays_world[:1])
+    assert np.isnan(behind).all()
+
+
+def test_opengl_flip_is_an_involution_and_looks_down_minus_z() -> None:
+    T = se3.from_rotvec_translation([0.1, 0.2, 0.3], [1.0, 2.0, 3.0])
+    T_gl = camera.opencv_to_opengl(T)
+    np.testing.assert_allclose(camera.opencv_to_opengl(T_gl), T)
+    np.testing.assert_allclose(T_gl[:3, :3] @ [0, 0, -1.0], T[:3, :3] @ [0, 0, 1.0])
+
+
+def test_frame_id_carries_the_sequence_number() -> None:
+    assert camera.parse_camera_frame_id(camera.camera_frame_id(42)) == ("camera_optical", 42)
+    assert camera.parse_camera_frame_id("camera_optical") == ("camera_optical", None)
+    assert camera.parse_camera_frame_id("cam#x") == ("cam#x", None)
+    with pytest.raises(camera.CameraError):
+        camera.camera_frame_id(-1)
+    with pytest.raises(camera.CameraError):
+        camera.PinholeIntrinsics(0, 10, 1.0, 1.0, 0.0, 0.0)

@@ -26,7 +26,7 @@ from agent.live.errors import LiveError
 logger = logging.getLogger(__name__)
 
 CommandHandler = Callable[[bytes | None], bytes]
-DIST_NAME = "tam"
+DIST_NAME = "tam-ground-station"
 
 
 class CommandError(LiveError):

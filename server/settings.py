@@ -19,6 +19,7 @@ from shared.zenoh_config import DEFAULT_ENDPOINT
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
+DEFAULT_MIN_FREE_MB = 500
 MIN_SECRET_KEY_CHARS = 16
 MIN_PASSWORD_CHARS = 8
 GENERATED_SECRET_BYTES = 32
@@ -65,6 +66,8 @@ class ServerSettings(BaseSettings):
     dev: bool = False
     data_dir: Path = Field(default_factory=default_data_dir)
     web_dir: Path = Field(default_factory=default_web_dir)
+    min_free_mb: int = Field(default=DEFAULT_MIN_FREE_MB, ge=0)
+    """Free-space floor (MB, 10^6 bytes) below which no new flight recording starts."""
     operator_password_generated: bool = False
     """True when ``dev`` generated the operator password (the CLI then prints it)."""
 

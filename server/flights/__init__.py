@@ -1,0 +1,102 @@
+"""Flight recording and the flight library (DESIGN §4, §8; issue #6).
+
+Use: ``create_app(settings, extensions=[flights_extension])``. The extension sets
+``app.state.flights`` (a :class:`FlightLibrary`), includes the ``/api/flights`` routes, and on
+start-up repairs flights a crash left unfinished, then records every drone's flight into
+``<data_dir>/flights/<flight_id>.mcap``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.metadata
+import logging
+from collections.abc import Mapping
+from typing import Any
+
+from fastapi import FastAPI
+
+from server.flights.agent_info import query_agent_info
+from server.flights.errors import (
+    FlightBusy,
+    FlightError,
+    FlightNotFound,
+    PullError,
+    RecordingRefused,
+)
+from server.flights.ids import FLIGHT_ID_RE, FLIGHTS_DIR_NAME
+from server.flights.library import FlightLibrary
+from server.flights.stats import FlightInfo
+from server.state import EVENT_ONLINE
+
+__all__ = [
+    "FLIGHT_ID_RE",
+    "FlightBusy",
+    "FlightError",
+    "FlightInfo",
+    "FlightLibrary",
+    "FlightNotFound",
+    "PullError",
+    "RecordingRefused",
+    "flights_extension",
+    "server_version",
+]
+
+log = logging.getLogger(__name__)
+
+DIST_NAME = "tam-ground-station"
+MB = 1_000_000
+
+
+def server_version() -> str:
+    """The installed distribution's version ("unknown" when not installed)."""
+    try:
+        return importlib.metadata.version(DIST_NAME)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _zenoh_session(app: FastAPI) -> Any:
+    ingest = getattr(app.state, "ingest", None)
+    if ingest is None:
+        return None
+    session = getattr(ingest, "session", None)
+    return session if session is not None else getattr(ingest, "_session", None)
+
+
+def flights_extension(app: FastAPI) -> None:
+    """Attach the flight library to ``app`` (an extension for ``create_app``)."""
+    from server.routes import flights as flights_routes
+
+    settings = app.state.settings
+
+    def query(drone_id: str) -> Mapping[str, Mapping[str, str]]:
+        return query_agent_info(_zenoh_session(app), drone_id)
+
+    library = FlightLibrary(
+        settings.data_dir / FLIGHTS_DIR_NAME,
+        server_version(),
+        min_free_bytes=settings.min_free_mb * MB,
+        query_metadata=query,
+    )
+    app.state.flights = library
+    app.include_router(flights_routes.router)
+    removers: list[Any] = []
+
+    async def start(app: FastAPI) -> None:
+        await asyncio.to_thread(library.open)
+        registry = app.state.registry
+        removers.append(registry.add_raw_listener(library.recorder.on_raw))
+        removers.append(registry.add_listener(library.recorder.on_event))
+        for state in registry.snapshot():
+            if state.online:
+                library.recorder.on_event(state.id, EVENT_ONLINE, None)
+
+    async def stop(app: FastAPI) -> None:
+        del app
+        for remove in removers:
+            remove()
+        await asyncio.to_thread(library.close)
+
+    app.state.startup_hooks.append(start)
+    app.state.shutdown_hooks.append(stop)

@@ -1,0 +1,168 @@
+"""FlightLibrary: the flights of ``<data_dir>/flights/`` (the catalog) and the recorder that
+writes new ones; what ``app.state.flights`` is and what the routes call."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.rawlog import RawLogError, RawLogReader
+from server.flights.catalog import Catalog
+from server.flights.errors import FlightBusy, FlightError
+from server.flights.recorder import MetadataQuery, Recorder
+from server.flights.repair import repair_folder
+from server.flights.stats import FlightInfo
+from shared import msgs, se3
+from shared.topics import TOPIC_TAM_POSE
+
+log = logging.getLogger(__name__)
+
+
+class FlightLibrary:
+    """Flights in ``folder``; :meth:`open` repairs crashed ones and starts the recorder."""
+
+    def __init__(
+        self,
+        folder: Path,
+        server_version: str,
+        min_free_bytes: int,
+        query_metadata: MetadataQuery | None = None,
+    ) -> None:
+        self.catalog = Catalog(folder)
+        self._server_version = server_version
+        self._min_free_bytes = min_free_bytes
+        self._query_metadata = query_metadata
+        self._recorder: Recorder | None = None
+        self.repaired: list[str] = []
+
+    @property
+    def folder(self) -> Path:
+        return self.catalog.folder
+
+    @property
+    def recorder(self) -> Recorder:
+        if self._recorder is None:
+            raise FlightError("the flight library is not open")
+        return self._recorder
+
+    def open(self) -> None:
+        """Repair flights a crash left unfinished, then start recording (blocking)."""
+        self.repaired = repair_folder(self.catalog)
+        self._recorder = Recorder(
+            self.catalog, self._server_version, self._min_free_bytes, self._query_metadata
+        )
+
+    def close(self) -> None:
+        """Finish every recording (complete files)."""
+        if self._recorder is not None:
+            self._recorder.close()
+
+    # -- the interface other parts use -------------------------------------------------------
+    def path_of(self, flight_id: str) -> Path:
+        """The flight's log; :class:`FlightNotFound` for unknown or non-plain ids."""
+        return self.catalog.path_of(flight_id)
+
+    def list_flights(self) -> list[FlightInfo]:
+        """Every flight, newest first (metadata left out: see :meth:`info`)."""
+        infos = []
+        for flight_id in self.catalog.flight_ids():
+            try:
+                infos.append(self.info(flight_id).model_copy(update={"metadata": {}}))
+            except FlightError:
+                continue  # deleted meanwhile
+        infos.sort(key=lambda i: (i.start if i.start is not None else -1.0, i.id), reverse=True)
+        return infos
+
+    def info(self, flight_id: str) -> FlightInfo:
+        """The flight's stats (live while it records) with its metadata."""
+        self.path_of(flight_id)
+        if self._recorder is not None:
+            live = self._recorder.live_info(flight_id)
+            if live is not None:
+                return live
+        return self.catalog.info(flight_id)
+
+    def active_flight(self, drone_id: str) -> str | None:
+        return None if self._recorder is None else self._recorder.active_flight(drone_id)
+
+    def add_metadata(self, drone_id: str, name: str, data: Mapping[str, str]) -> bool:
+        """A metadata record into the drone's recording flight; False if none."""
+        return self._recorder is not None and self._recorder.add_metadata(drone_id, name, data)
+
+    def write_message(
+        self, drone_id: str, topic: str, type_name: str, log_time_ns: int, payload: bytes
+    ) -> bool:
+        """An extra CDR message into the drone's recording flight; False if none. Raises
+        :class:`FlightError` for a type without a ROS 2 schema (thread-safe)."""
+        try:
+            msgs.schema_text(msgs.type_name(type_name))
+        except msgs.MessageError as exc:
+            raise FlightError(f"{topic}: {exc}") from None
+        if self._recorder is None:
+            return False
+        return self._recorder.write(drone_id, topic, type_name, log_time_ns, bytes(payload))
+
+    # -- for the routes ----------------------------------------------------------------------
+    def readable_length(self, flight_id: str) -> tuple[Path, int]:
+        """The log and how many of its bytes to serve: all of a closed file, the flushed
+        prefix of a recording one."""
+        path = self.path_of(flight_id)
+        flushed = None if self._recorder is None else self._recorder.flushed_bytes(flight_id)
+        return path, path.stat().st_size if flushed is None else flushed
+
+    def trajectory(self, flight_id: str) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """``(stamps_ns (N,), T_odom_base (N, 4, 4))`` of /tam/pose (header stamps, in order)."""
+        path = self.path_of(flight_id)
+        try:
+            reader = RawLogReader(path)
+            if TOPIC_TAM_POSE not in reader.topics():
+                return np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4))
+            rows = [_pose_row(m) for _, _, m in reader.messages([TOPIC_TAM_POSE])]
+        except RawLogError as exc:
+            raise FlightError(f"flight {flight_id} cannot be read: {exc}") from None
+        table = np.asarray(rows, dtype=np.float64).reshape(-1, 8)
+        stamps = np.asarray([r[0] for r in rows], dtype=np.int64)
+        order = np.argsort(stamps, kind="stable")
+        stamps, table = stamps[order], table[order]
+        increasing = np.concatenate([[True], np.diff(stamps) > 0])[: len(stamps)]
+        norm = np.linalg.norm(table[:, 4:8], axis=1)
+        keep = increasing & np.isfinite(table).all(axis=1) & (norm > se3.MIN_QUATERNION_NORM)
+        stamps, table = stamps[keep], table[keep]
+        return stamps, se3.from_translation_quaternion(table[:, 1:4], table[:, 4:8])
+
+    def start_recording(self, drone_id: str) -> str:
+        """Operator start; raises :class:`RecordingRefused` below the free-space floor."""
+        return self.recorder.start(drone_id, by_operator=True)
+
+    def stop_recording(self, drone_id: str) -> str | None:
+        """Operator stop (no automatic restart until the drone goes offline and back)."""
+        return self.recorder.stop(drone_id, by_operator=True)
+
+    def recorder_status(self) -> dict[str, Any]:
+        recorder = self.recorder
+        return {
+            "recording": sorted(recorder.recording()),
+            "flights": recorder.recording(),
+            "free_bytes": recorder.free_bytes(),
+            "min_free_bytes": recorder.min_free_bytes,
+            "refused": recorder.refused(),
+            "dropped": recorder.dropped,
+            "write_errors": recorder.write_errors,
+        }
+
+    def delete(self, flight_id: str) -> None:
+        """Delete a flight and its side files; :class:`FlightBusy` while it records."""
+        self.path_of(flight_id)
+        if self._recorder is not None and self._recorder.is_open(flight_id):
+            raise FlightBusy(f"flight {flight_id} is recording; stop it first")
+        self.catalog.delete(flight_id)
+
+
+def _pose_row(msg: Any) -> tuple[int, float, float, float, float, float, float, float]:
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return (msg.header.stamp.to_ns(), p.x, p.y, p.z, q.x, q.y, q.z, q.w)

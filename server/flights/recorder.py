@@ -1,0 +1,350 @@
+"""Recorder: every payload the server receives, into its drone's current flight file.
+
+Raw listener callbacks run on Zenoh threads and only enqueue (bounded queue, drops counted); one
+writer thread owns every :class:`FlightWriter`. A flight starts with a drone's first message or
+its coming online, or by the operator; it ends when the drone goes offline, or by the operator
+(then it does not restart by itself until the drone goes offline and comes back). Below the
+free-space floor no recording starts: the refusal is logged and kept for the status panel.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import queue
+import shutil
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agent.rawlog import RawLogError, RawLogReader
+from server.flights.catalog import Catalog
+from server.flights.errors import FlightError, RecordingRefused
+from server.flights.ids import new_flight_id
+from server.flights.stats import FLIGHT_METADATA, FlightInfo
+from server.flights.writer import FLUSH_INTERVAL_S, FlightWriter
+from server.state import EVENT_OFFLINE, EVENT_ONLINE
+from shared import msgs
+from shared.timeutil import NS_PER_S
+from shared.topics import TOPIC_TYPES
+
+log = logging.getLogger(__name__)
+
+QUEUE_SIZE = 20_000
+"""Messages waiting for the disk (~8 s of one simulated drone) before new ones are dropped."""
+REFUSAL_RECHECK_S = 1.0
+"""A refused drone's free space is checked again at most this often."""
+
+MetadataQuery = Callable[[str], Mapping[str, Mapping[str, str]]]
+"""``query(drone_id)`` → extra metadata records (blocking, called on a helper thread)."""
+
+
+@dataclass(slots=True)
+class _Flight:
+    id: str
+    drone: str
+    path: Path
+    start_ns: int
+    writer: FlightWriter | None = None
+    failed: str | None = None
+
+
+class Recorder:
+    """Writes flights into ``catalog``'s folder; see the module docstring."""
+
+    def __init__(
+        self,
+        catalog: Catalog,
+        server_version: str,
+        min_free_bytes: int,
+        query_metadata: MetadataQuery | None = None,
+        queue_size: int = QUEUE_SIZE,
+    ) -> None:
+        self._catalog = catalog
+        self._server_version = server_version
+        self.min_free_bytes = min_free_bytes
+        self._query_metadata = query_metadata
+        self._queue: queue.Queue[tuple[Any, ...] | None] = queue.Queue(queue_size)
+        self._lock = threading.Lock()
+        self._active: dict[str, _Flight] = {}  # drone -> flight recording now
+        self._open: dict[str, _Flight] = {}  # flight id -> flight whose file is not closed yet
+        self._stopped_by_operator: set[str] = set()
+        self._refused: dict[str, str] = {}
+        self._refused_checked_s: dict[str, float] = {}
+        self.dropped = 0
+        self.write_errors = 0
+        self._thread = threading.Thread(target=self._run, name="flight-recorder", daemon=True)
+        self._thread.start()
+
+    # -- any thread --------------------------------------------------------------------------
+    def free_bytes(self) -> int:
+        return shutil.disk_usage(self._catalog.folder).free
+
+    def active_flight(self, drone_id: str) -> str | None:
+        with self._lock:
+            flight = self._active.get(drone_id)
+        return None if flight is None else flight.id
+
+    def recording(self) -> dict[str, str]:
+        """Drone id → flight id of every flight recording now."""
+        with self._lock:
+            return {drone: f.id for drone, f in self._active.items()}
+
+    def refused(self) -> dict[str, str]:
+        """Drone id → why its recording was refused (cleared once a recording starts)."""
+        with self._lock:
+            return dict(self._refused)
+
+    def is_open(self, flight_id: str) -> bool:
+        """True while the flight's file is being written (recording, or closing)."""
+        with self._lock:
+            return flight_id in self._open
+
+    def live_info(self, flight_id: str) -> FlightInfo | None:
+        """Stats of an open flight so far, ``None`` if it is not open."""
+        with self._lock:
+            flight = self._open.get(flight_id)
+        if flight is None:
+            return None
+        writer = flight.writer
+        stats = writer.stats if writer is not None else None
+        return FlightInfo(
+            id=flight.id,
+            drone=flight.drone,
+            start=flight.start_ns / NS_PER_S,
+            duration=stats.duration_s if stats else 0.0,
+            state="recording",
+            distance_m=stats.distance_m if stats else 0.0,
+            message_counts=dict(stats.counts) if stats else {},
+            size_bytes=writer.flushed_bytes if writer else 0,
+            error=flight.failed,
+        )
+
+    def flushed_bytes(self, flight_id: str) -> int | None:
+        """Length of the readable prefix of an open flight's file, ``None`` if not open."""
+        with self._lock:
+            flight = self._open.get(flight_id)
+        if flight is None:
+            return None
+        return flight.writer.flushed_bytes if flight.writer is not None else 0
+
+    def start(self, drone_id: str, by_operator: bool = False) -> str:
+        """The drone's recording flight id, starting one if needed; raises
+        :class:`RecordingRefused` below the free-space floor."""
+        with self._lock:
+            if by_operator:
+                self._stopped_by_operator.discard(drone_id)
+            flight = self._active.get(drone_id)
+            if flight is not None:
+                return flight.id
+            free = self.free_bytes()
+            if free < self.min_free_bytes:
+                reason = (
+                    f"free space {free / 1e6:.0f} MB is below the floor "
+                    f"{self.min_free_bytes / 1e6:.0f} MB"
+                )
+                if self._refused.get(drone_id) != reason:
+                    log.warning("not recording drone %s: %s", drone_id, reason)
+                self._refused[drone_id] = reason
+                self._refused_checked_s[drone_id] = time.monotonic()
+                raise RecordingRefused(reason)
+            self._refused.pop(drone_id, None)
+            start_ns = time.time_ns()
+            flight_id = new_flight_id(self._catalog.folder, drone_id, start_ns)
+            path = self._catalog.folder / f"{flight_id}.mcap"
+            path.touch(exist_ok=False)  # reserve the id before the writer thread opens it
+            flight = _Flight(flight_id, drone_id, path, start_ns)
+            self._active[drone_id] = self._open[flight_id] = flight
+        self._queue.put(("open", flight))  # blocking: start/stop are never dropped
+        log.info("recording flight %s of drone %s", flight_id, drone_id)
+        if self._query_metadata is not None:
+            threading.Thread(
+                target=self._fetch_metadata, args=(flight,), name="flight-info", daemon=True
+            ).start()
+        return flight_id
+
+    def stop(self, drone_id: str, by_operator: bool = False) -> str | None:
+        """End the drone's recording; its flight id, or ``None`` if none was recording."""
+        with self._lock:
+            if by_operator:
+                self._stopped_by_operator.add(drone_id)
+            flight = self._active.pop(drone_id, None)
+        if flight is None:
+            return None
+        self._queue.put(("close", flight))
+        return flight.id
+
+    def write(
+        self, drone_id: str, topic: str, type_name: str, log_time_ns: int, data: bytes
+    ) -> bool:
+        """Queue one message for the drone's recording flight; False if none (or queue full)."""
+        with self._lock:
+            flight = self._active.get(drone_id)
+        if flight is None:
+            return False
+        return self._put(("msg", flight, topic, type_name, log_time_ns, data))
+
+    def add_metadata(self, drone_id: str, name: str, data: Mapping[str, str]) -> bool:
+        with self._lock:
+            flight = self._active.get(drone_id)
+        if flight is None:
+            return False
+        self._queue.put(("meta", flight, name, dict(data)))
+        return True
+
+    def on_raw(self, drone_id: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
+        """Registry raw listener (Zenoh thread): record the payload as received."""
+        type_name = TOPIC_TYPES.get(topic)
+        if type_name is None:
+            return  # no schema to record it under; the registry counts it as malformed
+        with self._lock:
+            flight = self._active.get(drone_id)
+        if flight is None and not self._auto_start(drone_id):
+            return
+        self.write(drone_id, topic, type_name, recv_time_ns, raw)
+
+    def on_event(self, drone_id: str, topic: str, msg: object) -> None:
+        """Registry listener (loop thread): online starts a flight, offline ends it."""
+        del msg
+        if topic == EVENT_ONLINE:
+            with self._lock:
+                self._stopped_by_operator.discard(drone_id)
+            self._auto_start(drone_id)
+        elif topic == EVENT_OFFLINE:
+            self.stop(drone_id)
+
+    def close(self) -> None:
+        """Close every flight (complete files) and stop the writer thread."""
+        with self._lock:
+            drones = list(self._active)
+        for drone_id in drones:
+            self.stop(drone_id)
+        self._queue.put(None)
+        self._thread.join()
+
+    def _auto_start(self, drone_id: str) -> bool:
+        with self._lock:
+            if drone_id in self._stopped_by_operator:
+                return False
+            checked = self._refused_checked_s.get(drone_id)
+            recently = checked is not None and time.monotonic() - checked < REFUSAL_RECHECK_S
+            if drone_id in self._refused and recently:
+                return False
+        try:
+            self.start(drone_id)
+        except (RecordingRefused, OSError, FlightError) as exc:
+            log.debug("no recording for %s: %s", drone_id, exc)
+            return False
+        return True
+
+    def _put(self, item: tuple[Any, ...]) -> bool:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            with self._lock:
+                self.dropped += 1
+                dropped = self.dropped
+            if dropped == 1 or dropped % 1000 == 0:
+                log.warning("flight recorder queue full: %d messages dropped", dropped)
+            return False
+        return True
+
+    def _fetch_metadata(self, flight: _Flight) -> None:
+        assert self._query_metadata is not None
+        try:
+            records = self._query_metadata(flight.drone)
+        except Exception:
+            log.exception("asking drone %s for its configuration failed", flight.drone)
+            return
+        for name, data in records.items():
+            self._queue.put(("meta", flight, name, dict(data)))
+
+    # -- writer thread -----------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            try:
+                item = self._queue.get(timeout=FLUSH_INTERVAL_S / 2)
+            except queue.Empty:
+                item = ()
+            if item is None:
+                return
+            if item:
+                self._handle(item)
+            self._flush_due()
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
+        op, flight = item[0], item[1]
+        try:
+            if op == "open":
+                self._open_file(flight)
+            elif op == "close":
+                self._close_file(flight)
+            elif flight.writer is None or flight.failed:
+                return
+            elif op == "msg":
+                _, _, topic, type_name, log_time_ns, data = item
+                flight.writer.write(topic, type_name, log_time_ns, data)
+            elif op == "meta":
+                flight.writer.add_metadata(item[2], item[3])
+        except (OSError, RawLogError, msgs.MessageError) as exc:
+            self.write_errors += 1
+            if flight.failed is None:
+                flight.failed = f"write error: {exc}"
+                log.error("flight %s: %s", flight.id, flight.failed)
+            if op == "close":
+                self._forget(flight)
+
+    def _open_file(self, flight: _Flight) -> None:
+        metadata = {
+            FLIGHT_METADATA: {
+                "drone": flight.drone,
+                "flight_id": flight.id,
+                "server_version": self._server_version,
+                "started_ns": str(flight.start_ns),
+            }
+        }
+        flight.writer = FlightWriter(flight.path, flight.start_ns, metadata)
+
+    def _close_file(self, flight: _Flight) -> None:
+        if flight.writer is None or flight.failed:
+            if flight.writer is not None:
+                with contextlib.suppress(OSError, RawLogError):
+                    flight.writer.close()
+            self._forget(flight)
+            return
+        flight.writer.close()
+        info = self.live_info(flight.id)
+        assert info is not None
+        metadata = RawLogReader(flight.path).metadata()
+        info = info.model_copy(
+            update={
+                "state": "complete",
+                "size_bytes": flight.writer.flushed_bytes,
+                "metadata": metadata,
+            }
+        )
+        try:
+            self._catalog.store(flight.id, info)
+        except (OSError, FlightError) as exc:
+            log.warning("flight %s: stats not stored: %s", flight.id, exc)
+        self._forget(flight)
+        log.info("flight %s complete (%d bytes)", flight.id, info.size_bytes)
+
+    def _forget(self, flight: _Flight) -> None:
+        with self._lock:
+            self._open.pop(flight.id, None)
+
+    def _flush_due(self) -> None:
+        with self._lock:
+            flights = list(self._open.values())
+        for flight in flights:
+            if flight.writer is not None and not flight.failed:
+                try:
+                    flight.writer.maybe_flush()
+                except (OSError, RawLogError) as exc:
+                    self.write_errors += 1
+                    flight.failed = f"write error: {exc}"
+                    log.error("flight %s: %s", flight.id, flight.failed)

@@ -1,0 +1,158 @@
+"""``/api/flights``: the flight library (DESIGN §8, issue #6). Thin: the work is in
+:mod:`server.flights`. Unknown and non-plain ids are 404; mutating calls need the operator."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Request, status
+from fastapi.responses import PlainTextResponse, Response, StreamingResponse
+from pydantic import BaseModel, Field
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import HTTPConnection
+
+from server.deps import OperatorDep, ViewerDep
+from server.flights import FlightBusy, FlightError, FlightLibrary, FlightNotFound, RecordingRefused
+from server.flights.download import RangeNotSatisfiable, iter_file, parse_range
+from server.flights.stats import FlightInfo
+from shared.keys import ZenohKeyError, validate_drone_id
+from shared.tum import format_tum
+
+router = APIRouter(prefix="/api/flights")
+
+MCAP_MEDIA_TYPE = "application/octet-stream"
+CSV_HEADER = "t,x,y,z,qx,qy,qz,qw"
+
+
+def get_library(conn: HTTPConnection) -> FlightLibrary:
+    library: FlightLibrary = conn.app.state.flights
+    return library
+
+
+LibraryDep = Annotated[FlightLibrary, Depends(get_library)]
+
+
+class DroneRequest(BaseModel):
+    drone: str = Field(max_length=64)
+
+
+def _not_found(exc: FlightNotFound) -> HTTPException:
+    del exc
+    return HTTPException(status.HTTP_404_NOT_FOUND, "no such flight")
+
+
+def _drone_id(body: DroneRequest) -> str:
+    try:
+        return validate_drone_id(body.drone)
+    except ZenohKeyError as exc:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, str(exc)) from None
+
+
+@router.get("")
+async def list_flights(library: LibraryDep, _: ViewerDep) -> list[FlightInfo]:
+    return await run_in_threadpool(library.list_flights)
+
+
+@router.get("/recorder")
+async def recorder_status(library: LibraryDep, _: ViewerDep) -> dict[str, Any]:
+    """Drones recording now, free space and its floor, and refused drones with the reason."""
+    return library.recorder_status()
+
+
+@router.post("/start")
+async def start_recording(
+    body: DroneRequest, library: LibraryDep, _: OperatorDep
+) -> dict[str, str]:
+    try:
+        flight_id = library.start_recording(_drone_id(body))
+    except RecordingRefused as exc:
+        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE, str(exc)) from None
+    return {"flight": flight_id}
+
+
+@router.post("/stop")
+async def stop_recording(
+    body: DroneRequest, library: LibraryDep, _: OperatorDep
+) -> dict[str, str | None]:
+    return {"flight": library.stop_recording(_drone_id(body))}
+
+
+@router.get("/{flight_id}")
+async def get_flight(flight_id: str, library: LibraryDep, _: ViewerDep) -> FlightInfo:
+    try:
+        return await run_in_threadpool(library.info, flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+
+
+@router.delete("/{flight_id}")
+async def delete_flight(flight_id: str, library: LibraryDep, _: OperatorDep) -> dict[str, str]:
+    try:
+        library.delete(flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    except FlightBusy as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    return {"deleted": flight_id}
+
+
+@router.get("/{flight_id}/log.mcap")
+async def download_log(
+    flight_id: str, request: Request, library: LibraryDep, _: ViewerDep
+) -> Response:
+    """The log; while recording, the prefix up to the last flush. ``Range`` → 206 / 416."""
+    try:
+        path, length = library.readable_length(flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    headers = {
+        "Accept-Ranges": "bytes",
+        "Content-Disposition": f'attachment; filename="{flight_id}.mcap"',
+    }
+    range_header = request.headers.get("range")
+    if range_header is None:
+        headers["Content-Length"] = str(length)
+        return StreamingResponse(
+            iter_file(path, 0, length), media_type=MCAP_MEDIA_TYPE, headers=headers
+        )
+    try:
+        first, last = parse_range(range_header, length)
+    except RangeNotSatisfiable as exc:
+        return Response(
+            content=f'{{"detail": "{exc}"}}'.encode(),
+            status_code=status.HTTP_416_REQUESTED_RANGE_NOT_SATISFIABLE,
+            media_type="application/json",
+            headers={"Content-Range": f"bytes */{length}"},
+        )
+    headers["Content-Range"] = f"bytes {first}-{last}/{length}"
+    headers["Content-Length"] = str(last - first + 1)
+    return StreamingResponse(
+        iter_file(path, first, last - first + 1),
+        status_code=status.HTTP_206_PARTIAL_CONTENT,
+        media_type=MCAP_MEDIA_TYPE,
+        headers=headers,
+    )
+
+
+async def _trajectory(library: FlightLibrary, flight_id: str) -> tuple[Any, Any]:
+    try:
+        return await run_in_threadpool(library.trajectory, flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    except FlightError as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+
+
+@router.get("/{flight_id}/trajectory.tum")
+async def trajectory_tum(flight_id: str, library: LibraryDep, _: ViewerDep) -> PlainTextResponse:
+    stamps_ns, T_odom_base = await _trajectory(library, flight_id)
+    return PlainTextResponse(format_tum(stamps_ns, T_odom_base))
+
+
+@router.get("/{flight_id}/trajectory.csv")
+async def trajectory_csv(flight_id: str, library: LibraryDep, _: ViewerDep) -> PlainTextResponse:
+    """``t,x,y,z,qx,qy,qz,qw``: epoch seconds (9 decimals), metres, quaternion xyzw."""
+    stamps_ns, T_odom_base = await _trajectory(library, flight_id)
+    text = format_tum(stamps_ns, T_odom_base)
+    rows = [line.replace(" ", ",") for line in text.splitlines() if not line.startswith("#")]
+    return PlainTextResponse("\n".join([CSV_HEADER, *rows]) + "\n", media_type="text/csv")

@@ -62,7 +62,7 @@ def _errors(data: RawLogData, est: PoseSeries) -> tuple[float, float, float, flo
     gt = data.ground_truth
     report = evaluate(gt.stamps_ns, gt.T, est.stamps_ns, est.T, 1.0)
     return (
-        report.ape_se3.translation_m.rmse,
+        report.ape_se3.translation_m.rmse if report.ape_se3 else float("nan"),
         report.ape_origin.translation_m.rmse,
         report.rpe.translation_m.rmse,
         report.rpe.rotation_deg.rmse,

@@ -25,7 +25,8 @@ class EvalReport:
     end_ns: int
     delta_s: float
     max_diff_s: float
-    ape_se3: PoseErrors
+    ape_se3: PoseErrors | None
+    """None when the ground-truth positions are too degenerate to fit a rotation (a hover)."""
     ape_origin: PoseErrors
     rpe: PoseErrors
 
@@ -56,10 +57,19 @@ def evaluate(
         end_ns=int(stamps_m[-1]),
         delta_s=delta_s,
         max_diff_s=max_diff_s,
-        ape_se3=ape(T_gt_m, T_est_m, align=True),
+        ape_se3=_ape_se3_or_none(T_gt_m, T_est_m),
         ape_origin=ape(T_gt_m, T_est_m, align=False),
         rpe=rpe(stamps_m, T_gt_m, T_est_m, delta_s),
     )
+
+
+def _ape_se3_or_none(
+    T_gt: npt.NDArray[np.float64], T_est: npt.NDArray[np.float64]
+) -> PoseErrors | None:
+    try:
+        return ape(T_gt, T_est, align=True)
+    except EvaluationError:  # e.g. a hovering drone: no rotation is observable from positions
+        return None
 
 
 def evaluate_files(
@@ -101,6 +111,9 @@ def format_report(report: EvalReport) -> str:
         header,
     ]
     for name, err in rows:
+        if err is None:
+            lines.append(f"{name:<24}{'n/a: positions too degenerate (e.g. a hover) to align':>57}")
+            continue
         t = err.translation_m
         lines.append(
             f"{name:<24}{t.count:>7}{t.rmse:>10.4f}{t.mean:>10.4f}{t.median:>10.4f}{t.max:>10.4f}"

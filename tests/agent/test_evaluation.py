@@ -177,3 +177,19 @@ def test_origin_aligned_ape_is_the_thesis_absolute_error() -> None:
     trans_m = np.linalg.norm(E[:, :3, 3], axis=1)
     assert errors.translation_m.rmse == pytest.approx(np.sqrt(np.mean(trans_m**2)), rel=1e-12)
     assert errors.rotation_deg.max == pytest.approx(np.degrees(se3.rotation_angle_rad(E)).max())
+
+
+def test_a_hover_still_gets_origin_aligned_ape_and_rpe(tmp_path: Path) -> None:
+    """A drone holding still: no rotation can be fitted to its positions (as evo refuses), so
+    the SE(3)-aligned row says n/a while the origin-aligned APE and the RPE are reported."""
+    stamps = _stamps(1000)
+    T_gt = np.repeat(se3.from_rotvec_translation([0, 0, 0.4], [1.0, 2.0, 1.5])[None], 1000, 0)
+    drift = np.outer((stamps - stamps[0]) / 1e9, [0.01, 0, 0])
+    T_est = se3.compose(se3.from_rotvec_translation(np.zeros((1000, 3)), drift), T_gt)
+    report = evaluate(stamps, T_gt, stamps, T_est)
+    assert report.ape_se3 is None
+    assert report.ape_origin.translation_m.max == pytest.approx(0.0999, abs=1e-3)
+    text = run_eval(
+        _write(tmp_path / "g.tum", stamps, T_gt), _write(tmp_path / "e.tum", stamps, T_est)
+    )
+    assert "n/a" in next(line for line in text.splitlines() if line.startswith("APE (SE(3)"))

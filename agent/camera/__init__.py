@@ -1,0 +1,27 @@
+"""The inspection camera onboard: sources (``sim``, ``folder:PATH``) and the capture worker.
+
+``CameraWorker(source, on_image)`` turns captures into ``sensor_msgs/msg/CompressedImage``
+messages (see :mod:`agent.camera.worker` for the frame id / sequence convention).
+"""
+
+from __future__ import annotations
+
+from agent.camera.errors import CameraSourceError
+from agent.camera.exif import Exposure, read_exposure
+from agent.camera.render import HangarRenderer, Marker
+from agent.camera.sources import CameraSource, Capture, FolderCamera, SimCamera, parse_camera_source
+from agent.camera.worker import CameraWorker
+
+__all__ = [
+    "CameraSource",
+    "CameraSourceError",
+    "CameraWorker",
+    "Capture",
+    "Exposure",
+    "FolderCamera",
+    "HangarRenderer",
+    "Marker",
+    "SimCamera",
+    "parse_camera_source",
+    "read_exposure",
+]

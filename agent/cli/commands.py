@@ -112,9 +112,9 @@ def server(args: argparse.Namespace) -> int:
 
 
 def _server_extensions() -> list[Any]:
-    from server.viz import viz_extension
+    from server.extensions import default_extensions
 
-    return [viz_extension]
+    return list(default_extensions())
 
 
 def agent(args: argparse.Namespace) -> int:

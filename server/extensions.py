@@ -1,0 +1,17 @@
+"""The extensions ``tam server`` and ``tam demo`` run (see :func:`server.app.create_app`).
+
+Each feature that adds routes and hooks to the app is one extension; this list is the only place
+that names them all, so a feature is switched on (or left out of a test app) in one line.
+"""
+
+from __future__ import annotations
+
+from server.app import Extension
+
+
+def default_extensions() -> list[Extension]:
+    """The 3D view and the flight library (recording, downloads)."""
+    from server.flights import flights_extension
+    from server.viz import viz_extension
+
+    return [viz_extension, flights_extension]

@@ -5,6 +5,9 @@ The viser web client derives its websocket URL from ``window.location`` (``http:
 ``ws://h/viser``, query and trailing slash dropped) and offers the subprotocol
 ``viser-v<version>``; the proxy accepts the browser's socket with the subprotocol viser chose and
 forwards frames both ways unchanged.
+
+:func:`register_session_proxy` does the same for many viser servers, one per id, under
+``<prefix>/<id>/`` (the replay sessions: ``/viser-replay/<session>/``); an unknown id is a 404.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ UPSTREAM_TIMEOUT_S = 5.0
 MAX_FRAME_BYTES = 64 * 1024 * 1024
 """viser allows 50 MB frames (large meshes, renders); stay above that."""
 _INTERNAL_ERROR_CLOSE = 1011
+_POLICY_VIOLATION_CLOSE = 1008
 _PASSED_HEADERS = ("content-type", "cache-control", "last-modified", "etag")
 
 
@@ -87,6 +91,54 @@ def register_proxy(
             await client.aclose()
 
     app.state.viser_proxy_close = close_http_client
+
+
+def register_session_proxy(
+    app: FastAPI,
+    prefix: str,
+    port_of: Callable[[str], int],
+    dependencies: Sequence[Depends] = (),
+) -> None:
+    """``GET <prefix>/<id>/{path}`` and ``WS <prefix>/<id>`` to the viser server on
+    ``port_of(id)`` (which raises ``LookupError`` for an unknown id: 404 / websocket refused)."""
+    deps = list(dependencies)
+    not_found = Response('{"detail": "no such 3D view"}', 404, media_type="application/json")
+
+    @app.get(prefix + "/{key}", include_in_schema=False, dependencies=deps)
+    async def session_root(key: str) -> Response:
+        try:
+            port_of(key)
+        except LookupError:
+            return not_found
+        return RedirectResponse(f"{prefix}/{key}/")
+
+    @app.get(prefix + "/{key}/{path:path}", include_in_schema=False, dependencies=deps)
+    async def session_static(key: str, path: str) -> Response:
+        try:
+            port = port_of(key)
+        except LookupError:
+            return not_found
+        async with httpx.AsyncClient(timeout=UPSTREAM_TIMEOUT_S) as client:
+            try:
+                upstream = await client.get(f"http://127.0.0.1:{port}/{path}")
+            except httpx.HTTPError as exc:
+                log.warning("viser proxy: %s/%s unreachable: %s", prefix, key, exc)
+                return Response(
+                    '{"detail": "3D view not available"}', 503, media_type="application/json"
+                )
+        headers = {k: v for k, v in upstream.headers.items() if k.lower() in _PASSED_HEADERS}
+        return Response(upstream.content, upstream.status_code, headers=headers)
+
+    async def session_socket(websocket: WebSocket, key: str) -> None:
+        try:
+            port = port_of(key)
+        except LookupError:
+            await websocket.close(code=_POLICY_VIOLATION_CLOSE)
+            return
+        await proxy_websocket(websocket, f"ws://127.0.0.1:{port}/")
+
+    app.add_api_websocket_route(prefix + "/{key}", session_socket, dependencies=deps)
+    app.add_api_websocket_route(prefix + "/{key}/", session_socket, dependencies=deps)
 
 
 async def proxy_websocket(websocket: WebSocket, upstream_url: str) -> None:

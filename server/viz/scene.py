@@ -1,8 +1,12 @@
-"""The viser 3D scene of the live drones, driven by registry messages.
+"""The viser 3D scene of drones, driven by registry messages — live and replay alike.
 
-``LiveScene.on_message(drone_id, topic, msg)`` is a registry listener: it only records the
-latest pose (cheap, any rate); ``flush()`` — called at ``POSE_RATE_HZ`` by the extension —
-moves the body frames and redraws trajectories; sweeps and the map are drawn on arrival.
+``DroneScene.on_message(drone_id, topic, msg)`` is a registry listener: it only records the
+latest pose (cheap, any rate); ``flush()`` — called at ``POSE_RATE_HZ`` by its owner — moves the
+body frames and redraws trajectories; sweeps are drawn on arrival and the map at most
+``MAP_RATE_HZ`` (a 10× replay brings ten sweeps a second). The live view has one scene fed by
+the server's registry; every replay session has its own (``server.replay``), fed by the same
+registry code from the flight log, and :meth:`DroneScene.show_state` jumps it to a seek time with
+the same drawing code. ``LiveScene`` is the historical name of the same class.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ POSE_RATE_HZ = 10.0
 """Body frames move at most this often (poses arrive at ≥ 20 Hz)."""
 TRACE_RATE_HZ = 2.0
 """Trajectories are redrawn at most this often (each redraw resends the whole line)."""
+MAP_RATE_HZ = 1.0
+"""The accumulated map is resent at most this often (up to 3.6 MB per redraw)."""
 FREE_CAMERA = "free"
 
 BODY_SIZE_M = (0.30, 0.30, 0.10)
@@ -73,6 +79,8 @@ class _DroneView:
     pending_pose: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
     position_odom: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     map: VoxelMap = field(default_factory=VoxelMap)
+    map_dirty: bool = False
+    last_map_draw_s: float = -1e9
 
 
 def _pose_of(odom: msgs.Odometry) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -82,8 +90,8 @@ def _pose_of(odom: msgs.Odometry) -> tuple[npt.NDArray[np.float64], npt.NDArray[
     return np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z])
 
 
-class LiveScene:
-    """One viser server (loopback, quiet) showing every drone the registry reports."""
+class DroneScene:
+    """One viser server (loopback, quiet) showing every drone its registry reports."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
         with _quiet():
@@ -136,11 +144,39 @@ class LiveScene:
             elif topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
                 self._view(drone_id).ro_trace.append(_pose_of(msg)[0])
             elif topic == TOPIC_TAM_SWEEP and isinstance(msg, msgs.PointCloud2):
-                self._draw_sweep(drone_id, pointcloud2_xyz(msg))
+                self._draw_sweep(drone_id, pointcloud2_xyz(msg), msg.header.stamp.to_ns())
         except PointCloudFormatError as exc:
             log.warning("drone %s: unreadable sweep: %s", drone_id, exc)
         except Exception:
             log.exception("drone %s: 3D view update for %s failed", drone_id, topic)
+
+    def show_state(
+        self,
+        drone_id: str,
+        pose: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None,
+        tam_kept_odom: npt.NDArray[np.float32],
+        ro_kept_odom: npt.NDArray[np.float32],
+        sweep_odom: npt.NDArray[np.float32] | None,
+        map_odom: VoxelMap,
+    ) -> None:
+        """Jump ``drone_id`` to a state (a replay seek): pose (position, wxyz), the trajectory
+        positions the traces had kept (:func:`server.viz.trace.kept_indices`), the latest sweep
+        and the map; drawn at once with the same code as the live updates."""
+        view = self._view(drone_id)
+        view.tam_trace.load(tam_kept_odom)
+        view.ro_trace.load(ro_kept_odom)
+        view.map = map_odom
+        if pose is not None:
+            view.pending_pose = pose
+        if sweep_odom is None:
+            handle = self._handles.pop(f"{drone_id}/sweep", None)
+            if handle is not None:
+                handle.remove()
+        else:
+            self._draw_sweep_cloud(drone_id, sweep_odom)
+        self._draw_map(drone_id, view)
+        self._last_trace_draw = 0.0
+        self.flush()
 
     # --- drawing -----------------------------------------------------------------------
     def flush(self) -> None:
@@ -158,6 +194,8 @@ class LiveScene:
                 view.position_odom = position
             if redraw_traces:
                 self._draw_traces(drone_id, view)
+            if view.map_dirty and now - view.last_map_draw_s >= 1.0 / MAP_RATE_HZ:
+                self._draw_map(drone_id, view)
         self._follow()
 
     def _view(self, drone_id: str) -> _DroneView:
@@ -199,6 +237,9 @@ class LiveScene:
             ("ro_path", view.ro_trace, RO_COLOUR, self.show_ro.value),
         ):
             if len(trace) < 2:
+                stale = self._handles.pop(f"{drone_id}/{name}", None)
+                if stale is not None:
+                    stale.remove()
                 continue
             self._handles[f"{drone_id}/{name}"] = self.server.scene.add_line_segments(
                 f"/{drone_id}/{name}",
@@ -209,10 +250,18 @@ class LiveScene:
                 visible=visible,
             )
 
-    def _draw_sweep(self, drone_id: str, points_odom: npt.NDArray[np.float32]) -> None:
+    def _draw_sweep(
+        self, drone_id: str, points_odom: npt.NDArray[np.float32], stamp_ns: int
+    ) -> None:
         view = self._view(drone_id)
-        scene = self.server.scene
-        self._handles[f"{drone_id}/sweep"] = scene.add_point_cloud(
+        self._draw_sweep_cloud(drone_id, points_odom)
+        view.map.add(points_odom, stamp_ns)
+        view.map_dirty = True
+        if time.monotonic() - view.last_map_draw_s >= 1.0 / MAP_RATE_HZ:
+            self._draw_map(drone_id, view)
+
+    def _draw_sweep_cloud(self, drone_id: str, points_odom: npt.NDArray[np.float32]) -> None:
+        self._handles[f"{drone_id}/sweep"] = self.server.scene.add_point_cloud(
             f"/{drone_id}/sweep",
             points_odom,
             height_colours(points_odom),
@@ -221,8 +270,11 @@ class LiveScene:
             precision="float32",
             visible=self.show_sweep.value,
         )
-        view.map.add(points_odom)
-        self._handles[f"{drone_id}/map"] = scene.add_point_cloud(
+
+    def _draw_map(self, drone_id: str, view: _DroneView) -> None:
+        view.map_dirty = False
+        view.last_map_draw_s = time.monotonic()
+        self._handles[f"{drone_id}/map"] = self.server.scene.add_point_cloud(
             f"/{drone_id}/map",
             view.map.points_odom,
             MAP_COLOUR,
@@ -250,3 +302,7 @@ class LiveScene:
             with client.atomic():
                 camera.look_at = look_at
                 camera.position = look_at + offset
+
+
+LiveScene = DroneScene
+"""The live view's name for :class:`DroneScene` (one class for live and replay)."""

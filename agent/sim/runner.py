@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 from pathlib import Path
 
 from tqdm import tqdm
@@ -69,16 +71,35 @@ def event_message(event: SimEvent) -> tuple[str, msgs.Message]:
     raise SimError(f"unknown simulator event {type(event).__name__}")
 
 
+def with_zero_angle(scenario: Scenario, zero_angle_rad: float | None) -> Scenario:
+    """``scenario`` with its true laser zero angle replaced (``None``: unchanged)."""
+    if zero_angle_rad is None:
+        return scenario
+    if not (math.isfinite(zero_angle_rad) and -math.pi < zero_angle_rad <= math.pi):
+        raise SimError(f"zero angle must be a finite angle in (-pi, pi], got {zero_angle_rad}")
+    return dataclasses.replace(scenario, zero_angle_rad=float(zero_angle_rad))
+
+
 def write_sim_log(
-    scenario_name: str, duration_s: float, seed: int, out: Path, *, progress: bool = True
+    scenario_name: str,
+    duration_s: float,
+    seed: int,
+    out: Path,
+    *,
+    progress: bool = True,
+    zero_angle_true_rad: float | None = None,
+    zero_angle_recorded_rad: float | None = None,
 ) -> dict[str, int]:
     """Simulate ``duration_s`` of ``scenario_name`` into the raw log ``out``.
 
-    Returns the number of messages written per topic.
+    ``zero_angle_true_rad`` overrides the scenario's true zero angle; ``zero_angle_recorded_rad``
+    is what the log's ``calibration`` metadata claims (default: the truth), as an agent with a
+    mis-set calibration would record. Returns the number of messages written per topic.
     """
-    scenario = scenario_by_name(scenario_name)
+    scenario = with_zero_angle(scenario_by_name(scenario_name), zero_angle_true_rad)
     if not duration_s > 0:
         raise SimError(f"--duration must be positive, got {duration_s}")
+    recorded = with_zero_angle(scenario, zero_angle_recorded_rad).zero_angle_rad
     sim = HangarSimulator(scenario, seed)
     counts: dict[str, int] = {}
     metadata = {
@@ -99,7 +120,8 @@ def write_sim_log(
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
         ) as bar,
     ):
-        writer.add_calibration(sim.true_zero_angle_rad, "simulator")
+        source = "simulator" if recorded == sim.true_zero_angle_rad else "simulator (mis-set)"
+        writer.add_calibration(recorded, source)
         tf_static = conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount)
         writer.write(TOPIC_TF_STATIC, tf_static, log_time_ns=sim.start_ns)
         last_s = 0.0

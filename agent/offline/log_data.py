@@ -10,6 +10,11 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.lidar.sweeps import Scan
+from agent.offline.cdr_fields import (
+    joint_stamp_position,
+    odometry_stamp_pose,
+    pose_stamped_stamp_pose,
+)
 from agent.offline.errors import OfflineError
 from agent.rawlog import RawLogError, RawLogReader
 from shared import conversions as conv
@@ -77,6 +82,20 @@ def _pose_row(pose: msgs.Pose) -> tuple[float, ...]:
     return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
 
 
+def _scan(msg: msgs.LaserScan) -> Scan:
+    stamp_ns = msg.header.stamp.to_ns()
+    if msg.time_increment > 0:
+        return Scan(stamp_ns, msg.ranges, msg.time_increment * NS_PER_S)
+    return Scan(stamp_ns, msg.ranges)
+
+
+def _mount(msg: msgs.TFMessage) -> FloatArray | None:
+    for tf in msg.transforms:
+        if tf.child_frame_id == conv.FRAME_LASER_MOUNT:
+            return conv.transform_matrix(tf.transform)
+    return None
+
+
 def load_poses(path: Path, topic: str) -> PoseSeries:
     """Only the poses of ``/fc/odometry`` or ``/ground_truth/pose`` (for ``tam dump``)."""
     reader = RawLogReader(path)
@@ -90,8 +109,11 @@ def load_poses(path: Path, topic: str) -> PoseSeries:
     return _series(stamps, poses)
 
 
-def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogData:
-    """Read scans, encoder, RO, ground truth and the mount transform. Raises ``RawLogError``.
+def load_raw_log(
+    path: Path, *, zero_angle_rad: float | None = None, ground_truth: bool = True
+) -> RawLogData:
+    """Read scans, encoder, RO, ground truth (unless ``ground_truth=False``) and the mount
+    transform. Raises ``RawLogError``.
 
     θ uses ``zero_angle_rad`` if given, else the log's ``calibration`` metadata, else 0 (warned).
     A damaged log yields what was readable up to the damage (``damage`` says what was lost).
@@ -116,30 +138,33 @@ def load_raw_log(path: Path, *, zero_angle_rad: float | None = None) -> RawLogDa
     enc_p: list[float] = []
     scans: list[Scan] = []
     wanted = [TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY, TOPIC_TF_STATIC]
-    if TOPIC_GROUND_TRUTH in topics:
+    if ground_truth and TOPIC_GROUND_TRUTH in topics:
         wanted.append(TOPIC_GROUND_TRUTH)
     try:
-        for _topic, _log_ns, msg in reader.messages(wanted, log_time_order=False):
-            if isinstance(msg, msgs.LaserScan):
-                period_ns = msg.time_increment * NS_PER_S if msg.time_increment > 0 else None
-                scan = Scan(msg.header.stamp.to_ns(), msg.ranges)
-                if period_ns:
-                    scan = Scan(scan.stamp_ns, scan.ranges_m, period_ns)
-                scans.append(scan)
-            elif isinstance(msg, msgs.JointState):
-                if msg.position.size:
-                    enc_t.append(msg.header.stamp.to_ns())
-                    enc_p.append(float(msg.position[0]))
-            elif isinstance(msg, msgs.Odometry):
-                ro_t.append(msg.header.stamp.to_ns())
-                ro_T.append(_pose_row(msg.pose.pose))
-            elif isinstance(msg, msgs.PoseStamped):
-                gt_t.append(msg.header.stamp.to_ns())
-                gt_T.append(_pose_row(msg.pose))
-            elif isinstance(msg, msgs.TFMessage) and T_base_mount is None:
-                for tf in msg.transforms:
-                    if tf.child_frame_id == conv.FRAME_LASER_MOUNT:
-                        T_base_mount = conv.transform_matrix(tf.transform)
+        for raw in reader.raw_messages(wanted, log_time_order=False):
+            topic, data = raw.topic, raw.data
+            if topic == TOPIC_JOINT_STATES:
+                stamp_ns, angle_rad = joint_stamp_position(data)
+                if angle_rad is not None:
+                    enc_t.append(stamp_ns)
+                    enc_p.append(angle_rad)
+            elif topic == TOPIC_FC_ODOMETRY:
+                stamp_ns, row = odometry_stamp_pose(data)
+                ro_t.append(stamp_ns)
+                ro_T.append(row)
+            elif topic == TOPIC_GROUND_TRUTH:
+                stamp_ns, row = pose_stamped_stamp_pose(data)
+                gt_t.append(stamp_ns)
+                gt_T.append(row)
+            elif topic == TOPIC_SCAN:
+                scans.append(_scan(msgs.decode(msgs.LaserScan, data)))
+            elif T_base_mount is None:
+                T_base_mount = _mount(msgs.decode(msgs.TFMessage, data))
+    except msgs.MessageDecodeError as exc:
+        error = RawLogError(f"{path}: {raw.topic} at {raw.log_time_ns} ns: {exc}")
+        if not scans:
+            raise error from None
+        damage = str(error)
     except RawLogError as exc:
         if not scans:
             raise

@@ -17,10 +17,11 @@ from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 from mcap.data_stream import ReadDataStream
-from mcap.reader import SeekingReader, breakup_chunk
+from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.summary import Summary
 
+from agent.rawlog.chunk_records import chunk_messages
 from agent.rawlog.errors import RawLogError
 from agent.rawlog.scan import (
     DAMAGE_ERRORS,
@@ -223,9 +224,8 @@ class RawLogReader:
                 continue
             stream.seek(index.chunk_start_offset + 1 + 8)
             chunk = Chunk.read(ReadDataStream(stream))
-            for record in breakup_chunk(chunk, validate_crc=True):
-                if isinstance(record, Message) and record.channel_id in wanted_ids:
-                    yield channels[record.channel_id], record
+            for message in chunk_messages(chunk, wanted_ids):
+                yield channels[message.channel_id], message
 
     def _read_indexed_metadata(self) -> dict[str, dict[str, str]]:
         with self.path.open("rb") as stream:

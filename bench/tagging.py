@@ -1,0 +1,168 @@
+"""Benchmark: inspection-image tagging accuracy on a simulated ``orbit`` flight.
+
+Simulates a raw log (``tam sim``'s code path), runs ``tam process``'s pipeline over it (TAM
+odometry + mapping, default configuration), keeps its corrected poses at 50 Hz — the ``/tam/pose``
+stream the live agent sends — and tags an exposure every ``--every`` seconds (at a random phase
+between poses) with :func:`shared.tagging.tag_image` and the default camera mount. Each tag's
+camera pose is compared with the simulator's exact camera pose at the exposure (no alignment:
+the error an operator gets). Two more rows split the budget: the same exposures tagged against
+the ground-truth poses at 50 Hz (interpolation error alone), and against RO at 50 Hz.
+
+Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 3] [--out bench/results/tagging.md]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from agent.odometry.config import TamConfig
+from agent.offline.log_data import load_raw_log
+from agent.offline.process import process_log
+from agent.sim.runner import write_sim_log
+from agent.sim.scenarios import SCENARIOS
+from agent.sim.simulator import HangarSimulator
+from shared import camera, se3, tagging
+from shared.timeutil import NS_PER_S
+
+POSE_DECIMATION = 2
+"""RO-rate (100 Hz) corrected poses → the 50 Hz /tam/pose stream."""
+WARM_UP_S = 5.0
+"""Exposures start this long after the log start (the first sweeps)."""
+TARGET_POSITION_M = 0.03
+TARGET_ORIENTATION_DEG = 0.3
+
+
+@dataclass
+class Row:
+    source: str
+    seed: int
+    n: int
+    interpolated: int
+    pos_rmse_m: float
+    pos_p95_m: float
+    pos_max_m: float
+    rot_rmse_deg: float
+    rot_p95_deg: float
+    rot_max_deg: float
+
+
+def _errors(tags: list[tagging.ImageTag], truth: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    keep = [i for i, t in enumerate(tags) if t.quality == tagging.INTERPOLATED]
+    est = np.stack([tags[i].T_odom_camera for i in keep])  # type: ignore[misc]
+    delta = se3.relative(truth[keep], est)
+    return (
+        np.linalg.norm(delta[:, :3, 3], axis=1),
+        np.degrees(se3.rotation_angle_rad(delta)),
+        len(keep),
+    )
+
+
+def _row(source: str, seed: int, tags: list[tagging.ImageTag], truth: np.ndarray) -> Row:
+    pos, rot, n_interp = _errors(tags, truth)
+    rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
+    return Row(
+        source, seed, len(tags), n_interp,
+        rms(pos), float(np.percentile(pos, 95)), float(pos.max()),
+        rms(rot), float(np.percentile(rot, 95)), float(rot.max()),
+    )  # fmt: skip
+
+
+def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> list[Row]:
+    raw = workdir / f"orbit-{seed}.mcap"
+    write_sim_log("orbit", duration_s, seed, raw, progress=False)
+    data = load_raw_log(raw)
+    started = time.perf_counter()
+    result = process_log(data, TamConfig())
+    print(f"  seed {seed}: processed in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    sim = HangarSimulator(SCENARIOS["orbit"], seed)
+    T_base_camera = camera.camera_mount()
+    rng = np.random.default_rng(seed)
+    stamps = result.trajectory.stamps_ns[::POSE_DECIMATION]
+    first, last = int(stamps[0]) + round(WARM_UP_S * NS_PER_S), int(stamps[-1])
+    exposures = np.arange(first, last, round(every_s * NS_PER_S), dtype=np.int64)
+    exposures += rng.integers(0, 20_000_000, exposures.size)
+    t_s = (exposures - sim.start_ns) / NS_PER_S
+    position, R = sim.trajectory.poses(t_s)
+    truth = se3.compose(se3.from_rotation_translation(R, position), T_base_camera)
+
+    def tag_all(stamps_ns: np.ndarray, T: np.ndarray) -> list[tagging.ImageTag]:
+        return [tagging.tag_image(stamps_ns, T, int(e), T_base_camera) for e in exposures]
+
+    gt_stamps = stamps
+    gt_pos, gt_R = sim.trajectory.poses((gt_stamps - sim.start_ns) / NS_PER_S)
+    T_gt = se3.from_rotation_translation(gt_R, gt_pos)
+    ro_stamps, ro_T = data.ro.stamps_ns[::POSE_DECIMATION], data.ro.T[::POSE_DECIMATION]
+    T_tam = result.trajectory.T[::POSE_DECIMATION]
+    return [
+        _row("TAM /tam/pose 50 Hz", seed, tag_all(stamps, T_tam), truth),
+        _row("ground truth 50 Hz (interpolation only)", seed, tag_all(gt_stamps, T_gt), truth),
+        _row("RO 50 Hz", seed, tag_all(ro_stamps, ro_T), truth),
+    ]  # fmt: skip
+
+
+def _table(rows: list[Row]) -> list[str]:
+    lines = [
+        "| poses tagged against | seed | images | interpolated | pos RMSE m | pos p95 m "
+        "| pos max m | rot RMSE ° | rot p95 ° | rot max ° |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.source} | {r.seed} | {r.n} | {r.interpolated} | {r.pos_rmse_m:.4f} | "
+            f"{r.pos_p95_m:.4f} | {r.pos_max_m:.4f} | {r.rot_rmse_deg:.4f} | {r.rot_p95_deg:.4f} "
+            f"| {r.rot_max_deg:.4f} |"
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=120.0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--every", type=float, default=1.0, help="seconds between exposures")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in args.seeds:
+            rows.extend(run_seed(seed, args.duration, args.every, Path(tmp)))
+            print("\n".join(_table(rows[-3:])[2:]), flush=True)
+    tam = [r for r in rows if r.source.startswith("TAM")]
+    worst_pos = max(r.pos_max_m for r in tam)
+    worst_rot = max(r.rot_max_deg for r in tam)
+    met = worst_pos <= TARGET_POSITION_M and worst_rot <= TARGET_ORIENTATION_DEG
+    verdict = (
+        f"Target (issue #8): interpolated tags within {TARGET_POSITION_M} m and "
+        f"{TARGET_ORIENTATION_DEG}° of the truth. Worst TAM tag over all seeds: {worst_pos:.4f} m, "
+        f"{worst_rot:.4f}° — " + ("met." if met else "NOT met.")
+    )
+    text = "\n".join(
+        [
+            f"# Tagging accuracy: orbit, {args.duration:.0f} s, seeds "
+            f"{','.join(map(str, args.seeds))} (python bench/tagging.py)",
+            "",
+            f"One exposure every {args.every} s after the first {WARM_UP_S:.0f} s, at a random "
+            "phase between two 50 Hz poses; default camera mount; errors of the camera pose "
+            "against the simulator's exact camera pose, no alignment.",
+            "",
+            *_table(rows),
+            "",
+            verdict,
+            "",
+        ]
+    )
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,136 @@
+"""Kill -9 a real server process mid-flight: after a restart its flight is listed "recovered"
+with the messages it had received up to about a second before the kill (DESIGN §7)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from shared import msgs, se3
+from shared.conversions import odometry_msg
+from shared.keys import topic_key
+from shared.topics import TOPIC_TAM_POSE
+from shared.tum import parse_tum
+from shared.zenoh_config import client_config
+
+BASE_STAMP_NS = 1_765_000_000_000_000_000
+POSE_PERIOD_S = 0.05
+FLY_BEFORE_KILL_S = 3.0
+LOSS_AT_MOST_S = 1.0
+"""DESIGN §7: a killed server's log reads back up to its last second."""
+# TODO(#6): run `tam server` once agent/cli/commands.py adds flights_extension to the server.
+RUNNER = (
+    "import sys; from pathlib import Path; from server.cli import run_server; "
+    "from server.flights import flights_extension; "
+    "sys.exit(run_server(port=int(sys.argv[1]), dev=True, zenoh_listen=[sys.argv[2]], "
+    "data_dir=Path(sys.argv[3]), extensions=[flights_extension]))"
+)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _poll(condition: Callable[[], Any], timeout_s: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def _get(url: str) -> Any:
+    with urllib.request.urlopen(url, timeout=5) as response:
+        body = response.read()
+    return json.loads(body) if response.headers.get_content_type() == "application/json" else body
+
+
+class _Server:
+    def __init__(self, data_dir: Path) -> None:
+        self.port, zenoh_port = _free_port(), _free_port()
+        self.endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", RUNNER, str(self.port), self.endpoint, str(data_dir)],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        )  # fmt: skip
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline().strip()
+        assert line == f"TAM ground station: {self.url}", line
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            self.proc.wait(timeout=15)
+        assert self.proc.stdout is not None
+        self.proc.stdout.close()
+
+
+@pytest.fixture
+def data_dir(tmp_path: Path) -> Iterator[Path]:
+    yield tmp_path / "server"
+
+
+def _pose(i: int) -> bytes:
+    T_odom_base = se3.from_rotvec_translation(np.zeros(3), np.array([0.1 * i, 0.0, 1.0]))
+    return msgs.encode(odometry_msg(BASE_STAMP_NS + round(i * POSE_PERIOD_S * 1e9), T_odom_base))
+
+
+@pytest.mark.skipif(os.name != "posix", reason="signals")
+def test_killed_server_lists_its_flight_recovered_up_to_the_last_second(data_dir: Path) -> None:
+    server = _Server(data_dir)
+    session = zenoh.open(zenoh.Config.from_json5(client_config([server.endpoint])))
+    key = topic_key("d1", TOPIC_TAM_POSE)
+    sent_at: list[float] = []
+    try:
+        put = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        put.put(_pose(0))
+        sent_at.append(time.monotonic())
+        _poll(lambda: _get(f"{server.url}/api/flights"), 10.0, "the flight to start")
+        end = time.monotonic() + FLY_BEFORE_KILL_S
+        while time.monotonic() < end:
+            time.sleep(POSE_PERIOD_S)
+            put.put(_pose(len(sent_at)))
+            sent_at.append(time.monotonic())
+        server.proc.kill()  # -9: no shutdown, no footer
+        killed_at = time.monotonic()
+        server.proc.wait(timeout=10)
+    finally:
+        session.close()
+        server.stop()
+
+    server = _Server(data_dir)
+    try:
+        [flight] = _get(f"{server.url}/api/flights")
+        assert flight["state"] == "recovered", flight
+        assert flight["drone"] == "d1"
+        stamps_ns, _ = parse_tum(
+            _get(f"{server.url}/api/flights/{flight['id']}/trajectory.tum").decode()
+        )
+        last_index = round((int(stamps_ns[-1]) - BASE_STAMP_NS) / (POSE_PERIOD_S * 1e9))
+        lost_s = killed_at - sent_at[last_index]
+        assert lost_s <= LOSS_AT_MOST_S, f"lost the last {lost_s:.2f} s"
+        assert list(stamps_ns) == sorted(set(stamps_ns.tolist()))
+        assert len(stamps_ns) == last_index + 1  # nothing missing before the loss
+        log = _get(f"{server.url}/api/flights/{flight['id']}/log.mcap")
+        assert log[:8] == b"\x89MCAP0\r\n" and log[-8:] == b"\x89MCAP0\r\n"
+        assert (data_dir / "flights" / f"{flight['id']}.mcap.damaged").exists()
+    finally:
+        server.stop()

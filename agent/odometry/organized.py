@@ -18,6 +18,7 @@ from agent.odometry.correspondences import (
     PLANE_EIGEN_RATIO,
     Geometry,
 )
+from agent.odometry.sym3 import eigen_smallest
 from shared.voxel import voxel_first_indices
 
 FloatArray = npt.NDArray[np.float64]
@@ -123,10 +124,10 @@ def _patch_planes(
     cov = np.empty((cells.size, 3, 3))
     for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
         cov[:, i, j] = cov[:, j, i] = second[:, k] - mean[:, i] * mean[:, j]
-    eigval, eigvec = np.linalg.eigh(cov)
+    eigval, normal = eigen_smallest(cov)
     ok = (n >= 5) & (centre_line >= 2) & (n - centre_line >= 2)
     ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
     ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
     ok &= eigval[:, 1] > MIN_PATCH_SPREAD_M**2
-    return ok, eigvec[:, :, 0]
+    return ok, normal

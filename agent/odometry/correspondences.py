@@ -48,7 +48,7 @@ class TargetCloud:
 
     def __init__(self, points: FloatArray) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
-        self.tree = cKDTree(self.points) if len(self.points) else None
+        self.tree = cKDTree(self.points, balanced_tree=False) if len(self.points) else None
 
     def __len__(self) -> int:
         return len(self.points)

@@ -51,7 +51,7 @@ class OrganizedCloud:
         valid = np.flatnonzero(np.all(np.isfinite(flat), axis=1))
         self.cells = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
         self.points = flat[self.cells]
-        self.tree = cKDTree(self.points) if self.points.size else None
+        self.tree = cKDTree(self.points, balanced_tree=False) if self.points.size else None
         # Planes are fitted lazily, once per cell, for the cells matching actually asks about,
         # from window sums of the grid's moments (a summed-area table built at first use).
         self._moments: FloatArray | None = None

@@ -21,7 +21,13 @@ def sim(args: argparse.Namespace) -> int:
     if out.exists() and out.is_dir():
         raise UsageError(f"--out {out} is a directory")
     counts = write_sim_log(
-        args.scenario, args.duration, args.seed, out, progress=not args.no_progress
+        args.scenario,
+        args.duration,
+        args.seed,
+        out,
+        progress=not args.no_progress,
+        zero_angle_true_rad=args.zero_angle_true,
+        zero_angle_recorded_rad=args.zero_angle_recorded,
     )
     total = sum(counts.values())
     print(f"wrote {out}: {total} messages ({args.scenario}, {args.duration:g} s, seed {args.seed})")
@@ -128,7 +134,55 @@ def agent(args: argparse.Namespace) -> int:
         drone_id=args.drone_id,
         zenoh_connect=args.zenoh_connect,
         record_dir=Path(args.record_dir) if args.record_dir else None,
+        calibration_file=_calibration_file(args),
     )
+
+
+def _calibration_file(args: argparse.Namespace) -> Path:
+    from agent.live.calibration import default_calibration_file
+
+    if args.calibration_file:
+        return Path(args.calibration_file).expanduser()
+    return default_calibration_file(args.drone_id)
+
+
+def calibrate(args: argparse.Namespace) -> int:
+    """``tam calibrate``: progress on stderr, the estimate and the change, then the JSON line."""
+    import json
+    import math
+
+    from agent.calibration import estimate_zero_angle
+    from agent.offline.log_data import load_raw_log
+    from agent.rawlog import RawLogReader
+
+    raw = Path(args.raw)
+    recorded = RawLogReader(raw).zero_angle_rad()
+    data = load_raw_log(raw)
+    if data.damage:
+        print(f"warning: {data.damage}; using what was readable", file=sys.stderr)
+    print(f"calibrating {raw} ({data.duration_s:.1f} s, method {args.method})", file=sys.stderr)
+
+    def progress(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    est = estimate_zero_angle(data, args.method, progress=progress)
+    deg, sigma_deg = math.degrees(est.zero_angle_rad), math.degrees(est.sigma_rad)
+    print(
+        f"zero angle: {deg:.4f}° ± {sigma_deg:.4f}° ({est.zero_angle_rad:.6f} ± "
+        f"{est.sigma_rad:.6f} rad), method {est.method}, {est.samples} samples over "
+        f"{est.span_s:.1f} s"
+    )
+    if recorded is None:
+        print("the log has no calibration metadata to compare with")
+    else:
+        change = est.zero_angle_rad - recorded
+        print(
+            f"change vs the log's calibration ({recorded:.6f} rad): "
+            f"{math.degrees(change):+.4f}° ({change:+.6f} rad)"
+        )
+    line = {"zero_angle_rad": est.zero_angle_rad, "sigma_rad": est.sigma_rad, "method": est.method}
+    print(json.dumps(line), flush=True)
+    return 0
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -177,6 +231,7 @@ def _agent_on_drivers(args: argparse.Namespace) -> int:
         args.drone_id,
         args.zenoh_connect,
         Path(args.record_dir) if args.record_dir else None,
+        calibration_file=_calibration_file(args),
     )
 
 

@@ -48,6 +48,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output raw log (.mcap)")
     p.add_argument("--scenario", default="orbit", help="scenario name (see --list-scenarios)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--zero-angle-true",
+        type=float,
+        metavar="RAD",
+        help="the simulated laser's true zero angle, rad in (-pi, pi] (default: the scenario's)",
+    )
+    p.add_argument(
+        "--zero-angle-recorded",
+        type=float,
+        metavar="RAD",
+        help="the zero angle the log's calibration metadata claims (default: the true one), "
+        "as a mis-calibrated agent would record",
+    )
     p.set_defaults(handler=commands.sim)
 
     p = sub.add_parser("scenarios", help="list the simulator's scenarios")
@@ -74,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="router to connect to (default tcp/127.0.0.1:7447; repeatable)",
     )
     p.add_argument("--record-dir", help="onboard raw log folder (~/.local/share/tam/agent)")
+    p.add_argument(
+        "--calibration-file",
+        metavar="PATH",
+        help="where the zero angle is persisted (default ~/.config/tam/<drone-id>.calibration"
+        ".json; a value stored there wins over --zero-angle)",
+    )
     p.add_argument(
         "--zero-angle",
         type=float,
@@ -125,9 +144,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=commands.evaluate)
 
     p = sub.add_parser("calibrate", help="estimate the laser zero angle from a raw log")
-    p.add_argument("raw")
-    p.add_argument("--method", choices=["wall", "motion", "auto"], default="auto")
-    p.set_defaults(handler=_not_available(7))
+    p.add_argument("raw", help="raw log (.mcap)")
+    p.add_argument(
+        "--method",
+        choices=["wall", "motion", "auto"],
+        default="auto",
+        help="wall: standing still, nose square to a flat wall; motion: a short flight; "
+        "auto (default): whichever the data supports",
+    )
+    p.set_defaults(handler=commands.calibrate)
 
     p = sub.add_parser(
         "emulate", help="device emulators fed by the simulator (all three without flags)"

@@ -17,6 +17,7 @@ from types import FrameType
 
 import psutil
 
+from agent.live.calibration import AgentCalibration
 from agent.live.commands import info_handler
 from agent.live.errors import LiveError
 from agent.live.monitor import SensorMonitor
@@ -49,6 +50,7 @@ class LiveAgent:
         connect: list[str] | None = None,
         record_dir: Path | None = DEFAULT_RECORD_DIR,
         config: TamConfig | None = None,
+        calibration_file: Path | None = None,
     ) -> None:
         try:
             self.drone_id = keys.validate_drone_id(drone_id)
@@ -58,18 +60,21 @@ class LiveAgent:
         self.config = config or TamConfig()
         self.monitor = SensorMonitor()
         self.publisher = ZenohPublisher(self.drone_id, connect)
+        self.calibration = AgentCalibration(
+            self.drone_id, source.zero_angle_rad, source.calibration_source, calibration_file
+        )
         self.publisher.add_command(
             "info",
             info_handler(
                 self.drone_id,
-                lambda: self.source.zero_angle_rad,
-                lambda: self.source.calibration_source,
+                lambda: self.calibration.zero_angle_rad,
+                lambda: self.calibration.source,
                 self.config.to_yaml(),
             ),
         )
         self.pipeline = LivePipeline(
             self.config,
-            source.zero_angle_rad,
+            self.calibration.zero_angle_rad,
             on_pose=self._on_pose,
             on_sweep=self._on_sweep,
         )
@@ -78,10 +83,12 @@ class LiveAgent:
             self.recorder = OnboardRecorder(
                 record_dir,
                 self.drone_id,
-                zero_angle_rad=source.zero_angle_rad,
-                calibration_source=source.calibration_source,
+                zero_angle_rad=self.calibration.zero_angle_rad,
+                calibration_source=self.calibration.source,
                 metadata={"agent": {"drone_id": self.drone_id, "config": self.config.to_yaml()}},
             )
+        self.calibration.attach(self.pipeline, self.recorder)
+        self.calibration.register(self.publisher)
         self.messages = 0
         self.loop_errors = 0
         self._stop = threading.Event()
@@ -169,6 +176,7 @@ class LiveAgent:
                 self.recorder.write(topic, msg)
             self.monitor.observe(topic, msg)
             self.pipeline.feed(topic, msg)
+            self.calibration.ring.add(topic, msg)
             if topic == TOPIC_FC_ODOMETRY and isinstance(msg, msgs.Odometry):
                 self.publisher.forward_fc(msg)
         except Exception:  # a bad message must not end the flight
@@ -202,6 +210,7 @@ def run_agent_sim(
     zenoh_connect: list[str] | None,
     record_dir: Path | None = DEFAULT_RECORD_DIR,
     config: TamConfig | None = None,
+    calibration_file: Path | None = None,
 ) -> int:
     """``tam agent --sim``: the simulated drone, looping ``scenario``, until SIGINT/SIGTERM."""
     try:
@@ -209,7 +218,7 @@ def run_agent_sim(
     except (SimError, LiveError) as exc:
         logger.error("%s", exc)
         return 2
-    return run_agent(source, drone_id, zenoh_connect, record_dir, config)
+    return run_agent(source, drone_id, zenoh_connect, record_dir, config, calibration_file)
 
 
 def run_agent(
@@ -218,10 +227,11 @@ def run_agent(
     zenoh_connect: list[str] | None,
     record_dir: Path | None = DEFAULT_RECORD_DIR,
     config: TamConfig | None = None,
+    calibration_file: Path | None = None,
 ) -> int:
     """Run the agent on ``source`` until SIGINT/SIGTERM (or the source ends)."""
     try:
-        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config)
+        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config, calibration_file)
     except LiveError as exc:
         logger.error("%s", exc)
         return 2

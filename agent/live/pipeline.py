@@ -5,6 +5,10 @@
 becomes a corrected pose at once (the latest correction applied to RO, as
 ``LidarOdometry.corrected_poses`` does past the last sweep), while scans, encoder and RO samples
 go through one bounded queue to a single worker thread that assembles and matches sweeps.
+
+:meth:`LivePipeline.set_zero_angle` changes the laser zero angle live: the worker switches before
+its next batch, so every scan registered from then on uses the new value. :attr:`latest_sweep`
+keeps the last sweep's polar data for the calibration preview.
 """
 
 from __future__ import annotations
@@ -65,6 +69,18 @@ def _ignore_sweep(_: SweepResult, __: int) -> None:
 
 
 @dataclass(frozen=True, slots=True)
+class SweepSnapshot:
+    """The last registered sweep: ranges (scans, beams) m, NaN = no return; θ (scans, beams)
+    rad; the zero angle θ was computed with; ``base_link`` → ``laser_mount``."""
+
+    t0_ns: int
+    ranges_m: FloatArray
+    theta_rad: FloatArray
+    zero_angle_rad: float
+    T_base_mount: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
 class _Encoder:
     stamp_ns: int
     raw_rad: float
@@ -98,6 +114,8 @@ class LivePipeline:
         self.on_pose = on_pose
         self.on_sweep = on_sweep
         self._encoder = EncoderTrack(zero_angle_rad)
+        self._zero_angle_rad = float(zero_angle_rad)  # requested; the worker adopts it
+        self.latest_sweep: SweepSnapshot | None = None
         self._odometry = LidarOdometry(
             config, keep_all_corrections=False, cloud_voxel_m=cloud_voxel_m
         )
@@ -145,6 +163,15 @@ class LivePipeline:
                         self._assembler = SweepAssembler(
                             self._encoder, T_base_mount, self.config.registration
                         )
+
+    @property
+    def zero_angle_rad(self) -> float:
+        """The zero angle every scan registered from now on uses (rad)."""
+        return self._zero_angle_rad
+
+    def set_zero_angle(self, zero_angle_rad: float) -> None:
+        """Use ``zero_angle_rad`` for every scan from the worker's next batch on (any thread)."""
+        self._zero_angle_rad = float(zero_angle_rad)
 
     def corrected(
         self, stamp_ns: int, T_odom_base_ro: FloatArray, twist: msgs.Twist
@@ -201,6 +228,9 @@ class LivePipeline:
                 logger.exception("odometry step failed")
 
     def _step(self, items: list[_Item]) -> None:
+        if self._encoder.zero_angle_rad != self._zero_angle_rad:
+            logger.info("zero angle now %.6f rad", self._zero_angle_rad)
+            self._encoder.zero_angle_rad = self._zero_angle_rad
         enc = [i for i in items if isinstance(i, _Encoder)]
         ro = [i for i in items if isinstance(i, _Ro)]
         scans = [i for i in items if isinstance(i, Scan)]
@@ -215,9 +245,20 @@ class LivePipeline:
         if assembler is None:
             self.scans_without_mount += len(scans)
             return
+        new: list[Sweep] = []
         for scan in scans:
-            self._pending.extend(assembler.add_scan(scan))
-        self._pending.extend(assembler.poll())
+            new.extend(assembler.add_scan(scan))
+        new.extend(assembler.poll())
+        if new:  # registered just now, with the encoder's current zero angle
+            last = new[-1]
+            self.latest_sweep = SweepSnapshot(
+                last.t0_ns,
+                last.ranges_m,
+                last.theta_rad,
+                self._encoder.zero_angle_rad,
+                assembler.T_base_mount,
+            )
+        self._pending.extend(new)
         while self._pending and self._odometry.ready_for(self._pending[0]):
             self._process(self._pending.pop(0))
         if len(self._pending) > MAX_PENDING_SWEEPS:

@@ -1,7 +1,8 @@
 """Onboard raw recorder: every sensor message into one raw MCAP log per run (DESIGN §4).
 
 Writing happens in its own thread behind a bounded queue, so a slow or failing disk costs
-recorded messages (counted and logged), never the flight loop.
+recorded messages (counted and logged), never the flight loop. Metadata records (e.g. a
+calibration change) go through the same queue, so they land in order with the messages.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import queue
 import threading
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 from agent.rawlog import RawLogError, RawLogWriter
@@ -22,6 +24,15 @@ DEFAULT_RECORD_DIR = Path("~/.local/share/tam/agent")
 RECORD_QUEUE_SIZE = 4000
 """Messages (~2400/s in the simulator) waiting for the disk before new ones are dropped."""
 _POLL_S = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class _Metadata:
+    name: str
+    data: dict[str, str]
+
+
+_Item = tuple[str, msgs.Message, int] | _Metadata | None
 
 
 def log_file_name(drone_id: str, start_ns: int) -> str:
@@ -50,7 +61,7 @@ class OnboardRecorder:
         self.written = 0
         self.dropped = 0
         self.errors = 0
-        self._queue: queue.Queue[tuple[str, msgs.Message, int] | None] = queue.Queue(queue_size)
+        self._queue: queue.Queue[_Item] = queue.Queue(queue_size)
         self._writer: RawLogWriter | None = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -84,6 +95,18 @@ class OnboardRecorder:
             if self.dropped == 1 or self.dropped % 1000 == 0:
                 logger.warning("recorder behind: %d messages dropped", self.dropped)
 
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> bool:
+        """Queue a metadata record (e.g. ``calibration_change``); False if not recording."""
+        if self._writer is None:
+            return False
+        try:
+            self._queue.put(_Metadata(name, {str(k): str(v) for k, v in data.items()}), timeout=1.0)
+        except queue.Full:
+            self.dropped += 1
+            logger.warning("recorder behind: metadata %s dropped", name)
+            return False
+        return True
+
     def _run(self) -> None:
         while True:
             try:
@@ -94,7 +117,10 @@ class OnboardRecorder:
                 continue
             if item is None:
                 return
-            self._write_one(*item)
+            if isinstance(item, _Metadata):
+                self._write_metadata(item)
+            else:
+                self._write_one(*item)
 
     def _write_one(self, topic: str, msg: msgs.Message, log_ns: int) -> None:
         assert self._writer is not None
@@ -105,6 +131,14 @@ class OnboardRecorder:
             self.errors += 1
             if self.errors == 1 or self.errors % 100 == 0:
                 logger.warning("recording %s failed (%d errors): %s", topic, self.errors, exc)
+
+    def _write_metadata(self, item: _Metadata) -> None:
+        assert self._writer is not None
+        try:
+            self._writer.add_metadata(item.name, item.data)
+        except (RawLogError, OSError, ValueError) as exc:
+            self.errors += 1
+            logger.warning("recording metadata %s failed: %s", item.name, exc)
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Write what is queued, then the MCAP summary; idempotent."""

@@ -1,0 +1,329 @@
+"""The agent's laser zero angle: persisted, applied live, changed and estimated over Zenoh.
+
+Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
+
+- ``calibration``: no payload → JSON ``{"zero_angle_rad", "source", "changed_at", "history"}``;
+  payload ``{"zero_angle_rad": v, "method", "by", "expected_zero_angle_rad"?}`` → validates
+  (finite, in (−π, π]), persists (atomic write), applies to the live pipeline, records a
+  ``calibration_change`` metadata record in the raw log, replies the state now in force.
+- ``calibration/preview``: the last sweep's polar data (ranges, beam angles, encoder angles,
+  mount), so a page can re-project it with any candidate zero angle.
+- ``calibration/estimate``: payload ``{"method", "seconds"}`` starts an estimate over the last N s
+  of raw data in a background thread; no payload → the job's state and result.
+
+Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value) or
+``conflict:`` (stale expected value, an estimate already running), so the server can map them to
+HTTP 422 / 409. The value in force changes only after the new one is persisted, in one step.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from agent.calibration import CHOICES, CalibrationError, estimate_zero_angle, wrap_angle
+from agent.calibration.buffer import DEFAULT_KEEP_S, RawRing
+from agent.live.commands import CommandError
+from agent.live.pipeline import SweepSnapshot
+from shared.timeutil import NS_PER_S
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_CALIBRATION_DIR = Path("~/.config/tam")
+HISTORY_LIMIT = 50
+MAX_TEXT = 80
+PREVIEW_BEAM_STRIDE = 3
+"""Every 3rd beam (0.75°) of the last sweep goes to the preview: ~14 k points."""
+MIN_ESTIMATE_S = 5.0
+INVALID = "invalid: "
+CONFLICT = "conflict: "
+STALE_TOLERANCE_RAD = 1e-9
+
+
+def default_calibration_file(drone_id: str) -> Path:
+    """``~/.config/tam/<drone_id>.calibration.json``."""
+    return (DEFAULT_CALIBRATION_DIR / f"{drone_id}.calibration.json").expanduser()
+
+
+@dataclass(frozen=True, slots=True)
+class Change:
+    """One change of the zero angle: old → new (rad), how, by whom, when (epoch s)."""
+
+    old_zero_angle_rad: float
+    zero_angle_rad: float
+    method: str
+    by: str
+    changed_at: float
+
+
+@dataclass(slots=True)
+class CalibrationState:
+    zero_angle_rad: float
+    source: str
+    changed_at: float | None = None
+    history: list[Change] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "zero_angle_rad": self.zero_angle_rad,
+            "source": self.source,
+            "changed_at": self.changed_at,
+            "history": [asdict(c) for c in self.history],
+        }
+
+
+def load_state(path: Path) -> CalibrationState | None:
+    """The persisted state, or None when the file is missing or unreadable (logged)."""
+    try:
+        raw = json.loads(path.read_text())
+        zero = raw["zero_angle_rad"]
+        if isinstance(zero, bool) or not isinstance(zero, int | float) or not _in_range(zero):
+            raise ValueError(f"zero_angle_rad {zero!r} out of range")
+        history = [Change(**c) for c in raw.get("history", [])][-HISTORY_LIMIT:]
+        return CalibrationState(float(zero), str(raw.get("source", "file")),
+                                raw.get("changed_at"), history)  # fmt: skip
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        logger.error("ignoring calibration file %s: %s", path, exc)
+        return None
+
+
+def save_state(path: Path, state: CalibrationState) -> None:
+    """Write ``state`` atomically (temporary file in the same folder, fsync, rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(state.to_json(), f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _in_range(v: float) -> bool:
+    return math.isfinite(v) and -math.pi < v <= math.pi
+
+
+class _Pipeline(Protocol):
+    latest_sweep: SweepSnapshot | None
+
+    def set_zero_angle(self, zero_angle_rad: float) -> None: ...
+
+
+class _Recorder(Protocol):
+    def add_metadata(self, name: str, data: dict[str, str]) -> bool: ...
+
+
+class _Publisher(Protocol):
+    def add_command(self, command: str, handler: Callable[[bytes | None], bytes]) -> None: ...
+
+
+def _parse_object(payload: bytes) -> dict[str, Any]:
+    try:
+        body = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CommandError(f"{INVALID}payload is not JSON ({exc})") from None
+    if not isinstance(body, dict):
+        raise CommandError(f"{INVALID}payload must be a JSON object")
+    return body
+
+
+def _number(body: dict[str, Any], key: str) -> float:
+    v = body.get(key)
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise CommandError(f"{INVALID}{key} must be a number, got {v!r}")
+    if not _in_range(float(v)):
+        raise CommandError(f"{INVALID}{key} must be finite and in (-pi, pi], got {v!r}")
+    return float(v)
+
+
+def _text(body: dict[str, Any], key: str, default: str) -> str:
+    v = body.get(key, default)
+    if not isinstance(v, str) or not 0 < len(v) <= MAX_TEXT:
+        raise CommandError(f"{INVALID}{key} must be a string of 1..{MAX_TEXT} characters")
+    return v
+
+
+class AgentCalibration:
+    """The zero angle in force on this agent, and its three command handlers."""
+
+    def __init__(
+        self,
+        drone_id: str,
+        zero_angle_rad: float,
+        source: str,
+        calibration_file: Path | None,
+        keep_s: float = DEFAULT_KEEP_S,
+    ) -> None:
+        self.drone_id = drone_id
+        self.file = calibration_file
+        stored = load_state(calibration_file) if calibration_file is not None else None
+        self.state = stored or CalibrationState(wrap_angle(zero_angle_rad), source)
+        if stored is not None:
+            logger.info("zero angle %.6f rad from %s", stored.zero_angle_rad, calibration_file)
+        self.ring = RawRing(keep_s)
+        self._pipeline: _Pipeline | None = None
+        self._recorder: _Recorder | None = None
+        self._lock = threading.Lock()
+        self._job: dict[str, Any] = {"state": "idle"}
+        self._job_thread: threading.Thread | None = None
+
+    @property
+    def zero_angle_rad(self) -> float:
+        return self.state.zero_angle_rad
+
+    @property
+    def source(self) -> str:
+        return self.state.source
+
+    def attach(self, pipeline: _Pipeline, recorder: _Recorder | None) -> None:
+        """The pipeline that gets new values, and the raw log that records changes."""
+        self._pipeline, self._recorder = pipeline, recorder
+
+    def register(self, publisher: _Publisher) -> None:
+        publisher.add_command("calibration", self.handle_calibration)
+        publisher.add_command("calibration/preview", self.handle_preview)
+        publisher.add_command("calibration/estimate", self.handle_estimate)
+
+    # -- cmd/calibration ---------------------------------------------------------------------
+
+    def handle_calibration(self, payload: bytes | None) -> bytes:
+        if payload:
+            self.apply(_parse_object(payload))
+        with self._lock:
+            return json.dumps(self.state.to_json()).encode("utf-8")
+
+    def apply(self, body: dict[str, Any]) -> CalibrationState:
+        """Validate, persist, apply and record a change (see the module docstring)."""
+        new = _number(body, "zero_angle_rad")
+        method = _text(body, "method", "manual")
+        by = _text(body, "by", "unknown")
+        expected = (
+            _number(body, "expected_zero_angle_rad") if "expected_zero_angle_rad" in body else None
+        )
+        with self._lock:
+            old = self.state.zero_angle_rad
+            if expected is not None and abs(expected - old) > STALE_TOLERANCE_RAD:
+                raise CommandError(
+                    f"{CONFLICT}the zero angle in force is {old!r} rad, not the expected "
+                    f"{expected!r} (changed by someone else?)"
+                )
+            change = Change(old, new, method, by, time.time())
+            history = [*self.state.history, change][-HISTORY_LIMIT:]
+            state = CalibrationState(new, method, change.changed_at, history)
+            if self.file is not None:
+                try:
+                    save_state(self.file, state)
+                except OSError as exc:
+                    raise CommandError(f"cannot persist the calibration: {exc}") from None
+            self.state = state
+            if self._pipeline is not None:
+                self._pipeline.set_zero_angle(new)
+            if self._recorder is not None:
+                self._recorder.add_metadata(
+                    "calibration_change",
+                    {
+                        "old_zero_angle_rad": repr(old),
+                        "zero_angle_rad": repr(new),
+                        "method": method,
+                        "by": by,
+                        "changed_ns": str(round(change.changed_at * NS_PER_S)),
+                    },
+                )
+        logger.info("zero angle %.6f → %.6f rad (%s, by %s)", old, new, method, by)
+        return state
+
+    # -- cmd/calibration/preview -------------------------------------------------------------
+
+    def handle_preview(self, payload: bytes | None) -> bytes:
+        del payload
+        sweep = self._pipeline.latest_sweep if self._pipeline is not None else None
+        if sweep is None:
+            raise CommandError("no sweep yet: is the laser spinning?")
+        return json.dumps(preview_json(sweep, self.zero_angle_rad)).encode("utf-8")
+
+    # -- cmd/calibration/estimate ------------------------------------------------------------
+
+    def handle_estimate(self, payload: bytes | None) -> bytes:
+        if payload:
+            body = _parse_object(payload)
+            method = body.get("method", "auto")
+            if method not in CHOICES:
+                raise CommandError(f"{INVALID}method must be one of {', '.join(CHOICES)}")
+            seconds = body.get("seconds", 20.0)
+            keep_s = self.ring.keep_ns / NS_PER_S
+            if (
+                isinstance(seconds, bool)
+                or not isinstance(seconds, int | float)
+                or not (MIN_ESTIMATE_S <= seconds <= keep_s)
+            ):
+                raise CommandError(
+                    f"{INVALID}seconds must be a number in [{MIN_ESTIMATE_S:g}, {keep_s:g}]"
+                )
+            self._start_job(str(method), float(seconds))
+        with self._lock:
+            return json.dumps(self._job).encode("utf-8")
+
+    def _start_job(self, method: str, seconds: float) -> None:
+        with self._lock:
+            if self._job_thread is not None and self._job_thread.is_alive():
+                raise CommandError(f"{CONFLICT}an estimate is already running")
+            self._job = {"state": "running", "method": method, "seconds": seconds,
+                         "started_at": time.time(), "result": None, "error": None}  # fmt: skip
+            self._job_thread = threading.Thread(
+                target=self._run_job, args=(method, seconds), name="tam-calibrate", daemon=True
+            )
+            self._job_thread.start()
+
+    def _run_job(self, method: str, seconds: float) -> None:
+        result: dict[str, Any] | None = None
+        error: str | None = None
+        try:
+            data = self.ring.data(seconds, self.zero_angle_rad)
+            result = estimate_zero_angle(data, method).to_json()
+        except CalibrationError as exc:
+            error = str(exc)
+        except Exception as exc:  # the flight goes on
+            logger.exception("zero-angle estimate failed")
+            error = f"internal error: {type(exc).__name__}"
+        with self._lock:
+            self._job = {**self._job, "state": "failed" if error else "done",
+                         "result": result, "error": error, "finished_at": time.time()}  # fmt: skip
+
+
+def preview_json(sweep: SweepSnapshot, zero_angle_in_force_rad: float) -> dict[str, Any]:
+    """Polar data of a sweep, every :data:`PREVIEW_BEAM_STRIDE`-th beam: per point the range
+    (m, 0 = no return) and the encoder angle (θ − zero angle, wrapped to [0, 2π)); per beam α."""
+    from agent.lidar.geometry import beam_angles_rad
+
+    stride = PREVIEW_BEAM_STRIDE
+    ranges = sweep.ranges_m[:, ::stride]
+    encoder = np.mod(sweep.theta_rad[:, ::stride] - sweep.zero_angle_rad, 2.0 * np.pi)
+    alpha = beam_angles_rad(sweep.ranges_m.shape[1])[::stride]
+    r = np.round(np.where(np.isfinite(ranges), ranges, 0.0), 3)
+    return {
+        "t0_ns": sweep.t0_ns,
+        "zero_angle_rad": zero_angle_in_force_rad,
+        "sweep_zero_angle_rad": sweep.zero_angle_rad,
+        "scans": int(ranges.shape[0]),
+        "beams": int(ranges.shape[1]),
+        "alpha_rad": np.round(alpha, 7).tolist(),
+        "ranges_m": r.reshape(-1).tolist(),
+        "encoder_rad": np.round(encoder, 7).reshape(-1).tolist(),
+        "T_base_mount": np.asarray(sweep.T_base_mount).tolist(),
+    }

@@ -28,7 +28,8 @@ from shared.zenoh_config import client_config
 
 BASE_STAMP_NS = 1_765_000_000_000_000_000
 POSE_PERIOD_S = 0.05
-FLY_BEFORE_KILL_S = 3.0
+FLY_BEFORE_KILL_S = 3.45
+"""Not a multiple of the 0.5 s flush interval: the kill lands late in a flush period."""
 LOSS_AT_MOST_S = 1.0
 """DESIGN §7: a killed server's log reads back up to its last second."""
 # TODO(#6): run `tam server` once agent/cli/commands.py adds flights_extension to the server.

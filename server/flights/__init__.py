@@ -78,6 +78,7 @@ def flights_extension(app: FastAPI) -> None:
         server_version(),
         min_free_bytes=settings.min_free_mb * MB,
         query_metadata=query,
+        zenoh_session=lambda: _zenoh_session(app),
     )
     app.state.flights = library
     app.include_router(flights_routes.router)

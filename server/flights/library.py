@@ -13,7 +13,9 @@ import numpy.typing as npt
 
 from agent.rawlog import RawLogError, RawLogReader
 from server.flights.catalog import Catalog
-from server.flights.errors import FlightBusy, FlightError
+from server.flights.errors import FlightBusy, FlightError, FlightNotFound
+from server.flights.ids import ONBOARD_SUFFIX
+from server.flights.pull import OnboardPuller, SessionGetter
 from server.flights.recorder import MetadataQuery, Recorder
 from server.flights.repair import repair_folder
 from server.flights.stats import FlightInfo
@@ -32,8 +34,10 @@ class FlightLibrary:
         server_version: str,
         min_free_bytes: int,
         query_metadata: MetadataQuery | None = None,
+        zenoh_session: SessionGetter | None = None,
     ) -> None:
         self.catalog = Catalog(folder)
+        self.pulls = OnboardPuller(self.catalog, zenoh_session or (lambda: None))
         self._server_version = server_version
         self._min_free_bytes = min_free_bytes
         self._query_metadata = query_metadata
@@ -160,7 +164,25 @@ class FlightLibrary:
         self.path_of(flight_id)
         if self._recorder is not None and self._recorder.is_open(flight_id):
             raise FlightBusy(f"flight {flight_id} is recording; stop it first")
+        if self.pulls.is_pulling(flight_id):
+            raise FlightBusy(f"the onboard log of {flight_id} is being pulled; try again later")
         self.catalog.delete(flight_id)
+
+    def pull_onboard(self, flight_id: str, name: str | None = None) -> dict[str, Any]:
+        """Start pulling the drone's onboard raw log beside the flight (background)."""
+        return self.pulls.start(self.info(flight_id), name)
+
+    def onboard_status(self, flight_id: str) -> dict[str, Any]:
+        self.path_of(flight_id)
+        return self.pulls.status(flight_id)
+
+    def onboard_path(self, flight_id: str) -> Path:
+        """The pulled onboard log; :class:`FlightNotFound` if it is not (fully) here."""
+        self.path_of(flight_id)
+        path = self.catalog.side_path(flight_id, ONBOARD_SUFFIX)
+        if path.is_symlink() or not path.is_file():
+            raise FlightNotFound(f"flight {flight_id} has no onboard log here")
+        return path
 
 
 def _pose_row(msg: Any) -> tuple[int, float, float, float, float, float, float, float]:

@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request, status
-from fastapi.responses import PlainTextResponse, Response, StreamingResponse
+from fastapi.responses import JSONResponse, PlainTextResponse, Response, StreamingResponse
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
@@ -22,6 +23,8 @@ router = APIRouter(prefix="/api/flights")
 
 MCAP_MEDIA_TYPE = "application/octet-stream"
 CSV_HEADER = "t,x,y,z,qx,qy,qz,qw"
+HTTP_RANGE_NOT_SATISFIABLE = 416
+HTTP_UNPROCESSABLE = 422
 
 
 def get_library(conn: HTTPConnection) -> FlightLibrary:
@@ -45,7 +48,7 @@ def _drone_id(body: DroneRequest) -> str:
     try:
         return validate_drone_id(body.drone)
     except ZenohKeyError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, str(exc)) from None
+        raise HTTPException(HTTP_UNPROCESSABLE, str(exc)) from None
 
 
 @router.get("")
@@ -105,9 +108,53 @@ async def download_log(
         path, length = library.readable_length(flight_id)
     except FlightNotFound as exc:
         raise _not_found(exc) from None
+    return _file_response(request, path, length, f"{flight_id}.mcap")
+
+
+class PullRequest(BaseModel):
+    name: str | None = Field(default=None, max_length=160)
+    """The onboard log's file name; by default the drone's log of this flight."""
+
+
+@router.post("/{flight_id}/pull-onboard", status_code=status.HTTP_202_ACCEPTED)
+async def pull_onboard(
+    flight_id: str, library: LibraryDep, _: OperatorDep, body: PullRequest | None = None
+) -> dict[str, Any]:
+    """Start pulling the drone's onboard raw log; poll ``GET .../onboard`` for progress."""
+    try:
+        return library.pull_onboard(flight_id, body.name if body else None)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    except FlightBusy as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+
+
+@router.get("/{flight_id}/onboard")
+async def onboard_status(flight_id: str, library: LibraryDep, _: ViewerDep) -> dict[str, Any]:
+    """``{"state": "none"|"pulling"|"done"|"error", "name", "bytes", "total", "error"}``."""
+    try:
+        return library.onboard_status(flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+
+
+@router.get("/{flight_id}/onboard.mcap")
+async def download_onboard(
+    flight_id: str, request: Request, library: LibraryDep, _: ViewerDep
+) -> Response:
+    """The pulled onboard raw log (404 until a pull completed). ``Range`` → 206 / 416."""
+    try:
+        path = library.onboard_path(flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    return _file_response(request, path, path.stat().st_size, f"{flight_id}.onboard.mcap")
+
+
+def _file_response(request: Request, path: Path, length: int, filename: str) -> Response:
+    """The first ``length`` bytes of ``path``, or the requested range of them."""
     headers = {
         "Accept-Ranges": "bytes",
-        "Content-Disposition": f'attachment; filename="{flight_id}.mcap"',
+        "Content-Disposition": f'attachment; filename="{filename}"',
     }
     range_header = request.headers.get("range")
     if range_header is None:
@@ -118,10 +165,9 @@ async def download_log(
     try:
         first, last = parse_range(range_header, length)
     except RangeNotSatisfiable as exc:
-        return Response(
-            content=f'{{"detail": "{exc}"}}'.encode(),
-            status_code=status.HTTP_416_REQUESTED_RANGE_NOT_SATISFIABLE,
-            media_type="application/json",
+        return JSONResponse(
+            {"detail": str(exc)},
+            status_code=HTTP_RANGE_NOT_SATISFIABLE,
             headers={"Content-Range": f"bytes */{length}"},
         )
     headers["Content-Range"] = f"bytes {first}-{last}/{length}"

@@ -5,9 +5,9 @@ Opening reads the log once (in file order, then sorted by log time): ``/tam/pose
 ``/fc/odometry`` poses go to arrays (:mod:`server.replay.poses`), ``/tam/status`` and
 ``/tam/sweep`` keep their log times; then a background thread adds every sweep to the
 :class:`MapTimeline` (a seek waits only until it has got to the seek time). Later reads (the
-status and sweep in force at a seek, the messages of a playback window) go through the MCAP summary's chunk indexes, so they
-decompress only the chunks that overlap the asked time. Times are log times (the server's
-receive time, epoch ns) — the clock the flight was recorded on.
+status and sweep in force at a seek, the messages of a playback window) go through the MCAP
+summary's chunk indexes, so they decompress only the chunks that overlap the asked time. Times
+are log times (the server's receive time, epoch ns): the clock the flight was recorded on.
 """
 
 from __future__ import annotations
@@ -226,8 +226,8 @@ class FlightTimeline:
                 (channel.topic, message.log_time, schema.name if schema else "", message.data)
                 for schema, channel, message in self._reader.iter_messages(
                     topics=list(topics),
-                    start_time=after_ns + 1,
-                    end_time=until_ns + 1,
+                    starting_after=after_ns,
+                    ending_at=until_ns,
                     log_time_order=True,
                 )
             ]

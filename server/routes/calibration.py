@@ -1,0 +1,111 @@
+"""Calibration routes (DESIGN §8): ``GET``/``PUT /api/drones/{id}/calibration``, the preview and
+estimate helpers of the calibration page, and the page itself (``GET /calibration``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from pydantic import BaseModel, ConfigDict, StrictBool
+
+from server.auth import Role, allows
+from server.calibration.errors import CalibrationServerError
+from server.calibration.service import CalibrationService
+from server.deps import OperatorDep, RegistryDep, RoleDep, SettingsDep, ViewerDep
+from server.routes.drones import get_drone_state
+
+router = APIRouter()
+
+
+class CalibrationPut(BaseModel):
+    """``PUT`` body; numbers are checked by the service (finite, in (−π, π])."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    zero_angle_rad: Any
+    confirm_flying: StrictBool = False
+    expected_zero_angle_rad: Any = None
+    method: str = "manual"
+
+
+class EstimatePost(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    method: str = "auto"
+    seconds: Any = 20.0
+
+
+def _service(request: Request) -> CalibrationService:
+    service: CalibrationService = request.app.state.calibration
+    return service
+
+
+async def _call(awaitable: Any) -> dict[str, Any]:
+    try:
+        result: dict[str, Any] = await awaitable
+    except CalibrationServerError as exc:
+        raise HTTPException(exc.status_code, str(exc)) from None
+    return result
+
+
+@router.get("/api/drones/{drone_id}/calibration")
+async def get_calibration(
+    drone_id: str, request: Request, registry: RegistryDep, _: ViewerDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).get(state.id))
+
+
+@router.put("/api/drones/{drone_id}/calibration")
+async def put_calibration(
+    drone_id: str, body: CalibrationPut, request: Request, registry: RegistryDep, _: OperatorDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    client = request.client.host if request.client else "unknown"
+    return await _call(
+        _service(request).apply(
+            state.id,
+            body.zero_angle_rad,
+            confirm_flying=body.confirm_flying,
+            expected_zero_angle_rad=body.expected_zero_angle_rad,
+            method=body.method[:40] or "manual",
+            by=f"operator@{client}",
+        )
+    )
+
+
+@router.get("/api/drones/{drone_id}/calibration/preview")
+async def get_preview(
+    drone_id: str, request: Request, registry: RegistryDep, _: ViewerDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).preview(state.id))
+
+
+@router.post("/api/drones/{drone_id}/calibration/estimate")
+async def post_estimate(
+    drone_id: str, body: EstimatePost, request: Request, registry: RegistryDep, _: OperatorDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).start_estimate(state.id, body.method, body.seconds))
+
+
+@router.get("/api/drones/{drone_id}/calibration/estimate")
+async def get_estimate(
+    drone_id: str, request: Request, registry: RegistryDep, _: ViewerDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).estimate(state.id))
+
+
+@router.get("/calibration", include_in_schema=False)
+async def calibration_page(settings: SettingsDep, role: RoleDep) -> Response:
+    """``web/calibration.html`` (the main page's login first when needed)."""
+    if not allows(role, Role.VIEWER):
+        return RedirectResponse("/")
+    page: Path = settings.web_dir / "calibration.html"
+    if page.is_file():
+        return FileResponse(page)
+    return HTMLResponse("<!doctype html><p>calibration page not installed</p>", status_code=404)

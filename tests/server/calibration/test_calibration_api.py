@@ -1,0 +1,197 @@
+"""GET/PUT /api/drones/{id}/calibration over real Zenoh to the agent's real calibration handlers:
+values, persistence, bad input, stale and concurrent applies, offline and flying drones."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from agent.live.calibration import AgentCalibration
+from agent.live.pipeline import LivePipeline, PoseEstimate
+from agent.live.publisher import ZenohPublisher
+from agent.odometry.config import TamConfig
+from server.app import create_app
+from server.calibration import calibration_extension
+from tests.server.conftest import OPERATOR_PASSWORD, make_settings, wait_for
+
+DRONE = "d1"
+START_ZERO_RAD = 0.0375
+CONNECT_TIMEOUT_S = 10.0
+
+
+@dataclass
+class Drone:
+    publisher: ZenohPublisher
+    calibration: AgentCalibration
+    pipeline: LivePipeline
+    file: Path
+
+    def publish_pose(self, t_s: float, x_m: float) -> None:
+        T = np.eye(4)
+        T[0, 3] = x_m
+        stamp = round(t_s * 1e9)
+        self.publisher.publish_pose(PoseEstimate(stamp, T, np.zeros(3), np.zeros(3)))
+
+
+@pytest.fixture
+def client(tmp_path: Path, endpoint: str) -> Iterator[TestClient]:
+    app = create_app(make_settings(tmp_path, endpoint), extensions=[calibration_extension])
+    with TestClient(app) as c:
+        assert c.post("/api/login", json={"password": OPERATOR_PASSWORD}).status_code == 200
+        yield c
+
+
+def start_drone(endpoint: str, file: Path) -> Drone:
+    calibration = AgentCalibration(DRONE, START_ZERO_RAD, "simulator", file)
+    pipeline = LivePipeline(TamConfig(), calibration.zero_angle_rad)  # worker not started
+    calibration.attach(pipeline, None)
+    publisher = ZenohPublisher(DRONE, [endpoint])
+    calibration.register(publisher)
+    publisher.start()
+    assert publisher.wait_connected(CONNECT_TIMEOUT_S)
+    return Drone(publisher, calibration, pipeline, file)
+
+
+@pytest.fixture
+def drone(client: TestClient, endpoint: str, tmp_path: Path) -> Iterator[Drone]:
+    d = start_drone(endpoint, tmp_path / "agent" / "d1.calibration.json")
+    try:
+        wait_for(lambda: _online(client), 10.0, "drone online")
+        wait_for(lambda: client.get(f"/api/drones/{DRONE}/calibration").status_code == 200,
+                 10.0, "the agent's queryable")  # fmt: skip
+        yield d
+    finally:
+        d.publisher.close()
+
+
+def _online(client: TestClient) -> bool:
+    r = client.get(f"/api/drones/{DRONE}")
+    return r.status_code == 200 and bool(r.json()["online"])
+
+
+def _zero(client: TestClient) -> float:
+    r = client.get(f"/api/drones/{DRONE}/calibration")
+    assert r.status_code == 200, r.text
+    return float(r.json()["zero_angle_rad"])
+
+
+def test_put_applies_persists_and_get_returns_it(client: TestClient, drone: Drone) -> None:
+    assert _zero(client) == pytest.approx(START_ZERO_RAD)
+    r = client.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.05})
+    assert r.status_code == 200, r.text
+    assert r.json()["zero_angle_rad"] == 0.05
+    assert _zero(client) == 0.05
+    assert drone.pipeline.zero_angle_rad == 0.05
+    history = client.get(f"/api/drones/{DRONE}/calibration").json()["history"]
+    assert history[-1]["old_zero_angle_rad"] == pytest.approx(START_ZERO_RAD)
+    assert history[-1]["zero_angle_rad"] == 0.05
+    assert history[-1]["by"].startswith("operator")
+    stored = json.loads(drone.file.read_text())
+    assert stored["zero_angle_rad"] == 0.05
+    # A restarted agent comes back with the stored value, not its source's.
+    again = AgentCalibration(DRONE, START_ZERO_RAD, "simulator", drone.file)
+    assert again.zero_angle_rad == 0.05
+
+
+@pytest.mark.parametrize(
+    ("body", "word"),
+    [
+        ('{"zero_angle_rad": 4.0}', "(-pi, pi]"),
+        ('{"zero_angle_rad": -3.1416}', "(-pi, pi]"),
+        ('{"zero_angle_rad": "0.1"}', "number"),
+        ('{"zero_angle_rad": true}', "number"),
+        ('{"zero_angle_rad": NaN}', "finite"),
+        ('{"zero_angle_rad": Infinity}', "finite"),
+        ('{"confirm_flying": true}', "zero_angle_rad"),
+        ('{"zero_angle_rad": 0.1, "confirm_flying": "yes"}', "confirm_flying"),
+        ("not json", ""),
+    ],
+)
+def test_bad_values_are_422_and_change_nothing(
+    client: TestClient, drone: Drone, body: str, word: str
+) -> None:
+    r = client.put(f"/api/drones/{DRONE}/calibration", content=body,
+                   headers={"Content-Type": "application/json"})  # fmt: skip
+    assert r.status_code == 422, r.text
+    assert word in r.json()["detail"]
+    assert _zero(client) == pytest.approx(START_ZERO_RAD)
+
+
+def test_agent_refuses_bad_values_itself(drone: Drone) -> None:
+    """A querier that bypasses the server still cannot set an undefined value."""
+    from agent.live.commands import CommandError
+
+    for payload in (b'{"zero_angle_rad": 7}', b"[1]", b"\xff", b'{"zero_angle_rad": null}'):
+        with pytest.raises(CommandError, match="invalid"):
+            drone.calibration.handle_calibration(payload)
+    assert drone.calibration.zero_angle_rad == START_ZERO_RAD
+
+
+def test_stale_expected_value_is_409(client: TestClient, drone: Drone) -> None:
+    first = {"zero_angle_rad": 0.04, "expected_zero_angle_rad": START_ZERO_RAD}
+    assert client.put(f"/api/drones/{DRONE}/calibration", json=first).status_code == 200
+    second = {"zero_angle_rad": 0.06, "expected_zero_angle_rad": START_ZERO_RAD}
+    r = client.put(f"/api/drones/{DRONE}/calibration", json=second)
+    assert r.status_code == 409
+    assert "0.04" in r.json()["detail"]
+    assert _zero(client) == 0.04
+
+
+def test_two_operators_at_once_one_wins(client: TestClient, drone: Drone) -> None:
+    codes: list[int] = []
+
+    def put(value: float) -> None:
+        body = {"zero_angle_rad": value, "expected_zero_angle_rad": START_ZERO_RAD}
+        codes.append(client.put(f"/api/drones/{DRONE}/calibration", json=body).status_code)
+
+    threads = [threading.Thread(target=put, args=(v,)) for v in (0.041, 0.042)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(20.0)
+    assert sorted(codes) == [200, 409]
+    assert _zero(client) in (0.041, 0.042)
+
+
+def test_flying_needs_confirmation(client: TestClient, drone: Drone) -> None:
+    t0 = time.time()
+    for i in range(40):  # 1 m/s along x at 20 Hz, paced like a live stream
+        drone.publish_pose(t0 + i * 0.05, i * 0.05)
+        time.sleep(0.02)
+    wait_for(lambda: len(client.app.state.registry.drone(DRONE).trajectory) >= 3, 5.0, "poses")
+    r = client.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.03})
+    assert r.status_code == 409
+    assert "flying" in r.json()["detail"]
+    assert _zero(client) == pytest.approx(START_ZERO_RAD)
+    body = {"zero_angle_rad": 0.03, "confirm_flying": True}
+    assert client.put(f"/api/drones/{DRONE}/calibration", json=body).status_code == 200
+    assert _zero(client) == 0.03
+
+
+def test_offline_drone_is_503_and_unknown_404(client: TestClient, drone: Drone) -> None:
+    drone.publisher.close()
+    wait_for(lambda: not _online(client), 10.0, "drone offline")
+    r = client.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.02})
+    assert r.status_code == 503
+    assert "offline" in r.json()["detail"]
+    assert client.get(f"/api/drones/{DRONE}/calibration").status_code == 503
+    assert drone.calibration.zero_angle_rad == START_ZERO_RAD
+    for bad in ("nope", "d1%2F..", "d%20x"):
+        assert client.get(f"/api/drones/{bad}/calibration").status_code == 404
+
+
+def test_viewer_cannot_put(tmp_path: Path, endpoint: str) -> None:
+    app = create_app(make_settings(tmp_path, endpoint, dev=True), [calibration_extension])
+    with TestClient(app) as anonymous:
+        r = anonymous.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.1})
+        assert r.status_code in (401, 403, 404)
+        assert math.isfinite(START_ZERO_RAD)

@@ -1,4 +1,6 @@
 // TAM operator UI: drone status panel, link banner, login. Plain JS, no build step, no CDN.
+// Two views share the drone cards code: the live one (WS /ws) and the replay one (fed by
+// replay.js from WS /ws/replay/<session> with the same event shapes); one shows at a time.
 "use strict";
 
 // "<DiagnosticStatus name>.<KeyValue key>" of the agent's /tam/status (agent/live/status.py;
@@ -33,7 +35,13 @@ const POLL_MS = 3000;
 const TICK_MS = 250;
 const EPOCH_2001_MS = 1e12; // anything earlier is not an epoch time
 
-const drones = new Map(); // id -> {online, lastMsgMs, pose, status, card}
+function makeView(containerId, live) {
+  // drones: id -> {online, lastMsgMs, pose, status, card}; nowMs: the view's clock (replay time)
+  return { drones: new Map(), containerId, live, nowMs: null };
+}
+const liveView = makeView("drones", true);
+const replayView = makeView("replay-drones", false);
+let mode = "live";
 let socketUp = false;
 let reconnectAtMs = 0;
 
@@ -148,23 +156,22 @@ function extraText(d) {
 }
 
 // ---------------------------------------------------------------- drone cards
-function drone(id) {
-  let d = drones.get(id);
+function drone(view, id) {
+  let d = view.drones.get(id);
   if (!d) {
     const card = document.getElementById("drone-card").content.firstElementChild.cloneNode(true);
     card.dataset.drone = id;
     card.querySelector(".drone-id").textContent = id;
-    document.getElementById("drones").appendChild(card);
-    document.getElementById("no-drones").classList.add("hidden");
+    document.getElementById(view.containerId).appendChild(card);
     d = { online: false, lastMsgMs: null, pose: null, status: {}, latencyMs: null, card };
-    drones.set(id, d);
+    view.drones.set(id, d);
   }
   return d;
 }
 
-function applyRecord(rec) {
+function applyRecord(view, rec) {
   if (!rec || typeof rec.id !== "string") return;
-  const d = drone(rec.id);
+  const d = drone(view, rec.id);
   d.online = Boolean(rec.online);
   const seen = epochMs(rec.last_seen);
   if (seen !== null && seen > EPOCH_2001_MS) d.lastMsgMs = Math.max(d.lastMsgMs ?? 0, Math.min(seen, Date.now()));
@@ -182,9 +189,9 @@ function setPose(d, pose, live, serverSeen) {
   d.latencyMs = (seenMs !== null && seenMs > EPOCH_2001_MS ? seenMs : Date.now()) - poseMs;
 }
 
-function render(nowMs) {
-  let lost = [];
-  for (const [id, d] of drones) {
+function renderCards(view, nowMs) {
+  const lost = [];
+  for (const [id, d] of view.drones) {
     const c = d.card;
     c.classList.toggle("offline", !d.online);
     c.querySelector(".online-state").textContent = d.online ? "online" : "offline";
@@ -209,6 +216,16 @@ function render(nowMs) {
     c.querySelector(".extra").textContent = extraText(d);
     if (!d.online) lost.push(id);
   }
+  return lost;
+}
+
+function render(nowMs) {
+  const lost = renderCards(liveView, nowMs);
+  if (mode === "replay") renderCards(replayView, replayView.nowMs ?? nowMs);
+  const shown = mode === "replay" ? replayView : liveView;
+  document.getElementById("drones").classList.toggle("hidden", mode !== "live");
+  document.getElementById("replay-drones").classList.toggle("hidden", mode !== "replay");
+  document.getElementById("no-drones").classList.toggle("hidden", shown.drones.size > 0);
   const banner = document.getElementById("banner");
   let text = "";
   if (!socketUp) {
@@ -225,25 +242,25 @@ function render(nowMs) {
 }
 
 // ---------------------------------------------------------------- websocket
-function handleEvent(ev) {
+function handleEvent(view, ev) {
   if (Array.isArray(ev)) {
-    ev.forEach(applyRecord);
+    ev.forEach((rec) => applyRecord(view, rec));
     return;
   }
   if (!ev || typeof ev !== "object") return;
   if (ev.type === "snapshot") {
-    (ev.drones || []).forEach(applyRecord);
+    (ev.drones || []).forEach((rec) => applyRecord(view, rec));
     return;
   }
   if (typeof ev.drone !== "string") return;
-  const d = drone(ev.drone);
+  const d = drone(view, ev.drone);
   const seen = epochMs(ev.last_seen);
   d.lastMsgMs = seen !== null && seen > EPOCH_2001_MS ? Math.min(seen, Date.now()) : Date.now();
   switch (ev.type) {
     // online/offline come only from the server's link events and snapshots: a pose that was
     // waiting in the server's latest-wins slot may arrive just after the offline event.
     case "pose":
-      setPose(d, ev.pose || ev, true, ev.last_seen);
+      setPose(d, ev.pose || ev, view.live, ev.last_seen);
       break;
     case "status":
       d.status = ev.status ?? ev.values ?? {};
@@ -268,7 +285,7 @@ function connect(attempt) {
   };
   ws.onmessage = (msg) => {
     try {
-      handleEvent(JSON.parse(msg.data));
+      handleEvent(liveView, JSON.parse(msg.data));
     } catch (err) {
       console.warn("bad event", err);
     }
@@ -284,7 +301,7 @@ function connect(attempt) {
 async function poll() {
   try {
     const r = await fetch("/api/drones", { credentials: "same-origin" });
-    if (r.ok) (await r.json()).forEach(applyRecord);
+    if (r.ok) (await r.json()).forEach((rec) => applyRecord(liveView, rec));
   } catch (err) {
     // the websocket banner already says the server is unreachable
   }
@@ -326,6 +343,29 @@ async function login(event) {
   }
   showRole();
 }
+
+// ---------------------------------------------------------------- replay hook (replay.js)
+function setMode(next) {
+  mode = next === "replay" ? "replay" : "live";
+  const pill = document.getElementById("mode");
+  pill.textContent = mode;
+  pill.className = `pill pill-${mode}`;
+  if (mode === "live") {
+    for (const d of replayView.drones.values()) d.card.remove();
+    replayView.drones.clear();
+    replayView.nowMs = null;
+  }
+  render(Date.now());
+}
+
+window.TAM = Object.freeze({
+  handleReplayEvent: (ev) => handleEvent(replayView, ev),
+  setReplayClock: (tS) => {
+    replayView.nowMs = epochMs(tS);
+  },
+  setMode,
+  epochMs,
+});
 
 document.getElementById("login").addEventListener("submit", login);
 showRole();

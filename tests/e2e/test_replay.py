@@ -1,0 +1,172 @@
+"""Replay in a real browser: a simulated agent flies a few seconds and lands (its process stops),
+the page lists the recorded flight, its log downloads and parses with the plain MCAP reader, the
+page replays it, seeks to the middle by typed time and shows the drone at the logged pose.
+
+Needs Debian's chromium at /usr/bin/chromium and the ``playwright`` package (as test_ui.py).
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+import uvicorn
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from playwright.sync_api import Page, expect, sync_playwright
+
+from server.app import create_app
+from server.flights import flights_extension
+from server.replay import replay_extension
+from server.settings import ServerSettings
+from server.viz import viz_extension
+from shared.timeutil import NS_PER_S
+from shared.topics import TOPIC_TAM_POSE
+from tests.e2e.conftest import START_TIMEOUT_S, LiveServer, free_port
+from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+
+FLIGHT_POSES_WANTED = 60
+"""/tam/pose messages recorded before the agent lands (≥ 20 Hz: a few seconds)."""
+AGENT_TIMEOUT_S = 40.0
+UI_TIMEOUT_MS = 20_000
+POSITION_TOL_M = 0.011
+"""The card shows centimetres (two decimals); the pose itself must match to that."""
+DRONE_ID = "d1"
+
+if not CHROMIUM.exists():
+    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
+
+
+@pytest.fixture
+def recording_server(tmp_path: Path) -> Iterator[LiveServer]:
+    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    settings = ServerSettings(dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0)
+    app = create_app(settings, extensions=[viz_extension, flights_extension, replay_extension])
+    port = free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("server did not start")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(app, f"http://127.0.0.1:{port}", zenoh_endpoint)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15.0)
+
+
+def _fly_short_flight(server: LiveServer, tmp_path: Path) -> str:
+    """Run the simulated agent until the server recorded enough poses, then stop it."""
+    agent = subprocess.Popen(
+        [sys.executable, "-m", "agent.cli", "agent", "--sim", "--drone-id", DRONE_ID,
+         "--zenoh-connect", server.zenoh_endpoint, "--record-dir", str(tmp_path / "onboard")],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + AGENT_TIMEOUT_S
+        while True:
+            assert agent.poll() is None, "the simulated agent exited"
+            assert time.monotonic() < deadline, "no flight with enough poses recorded"
+            flights = httpx.get(server.base_url + "/api/flights").json()
+            counts = flights[0].get("message_counts", {}) if flights else {}
+            if counts.get(TOPIC_TAM_POSE, 0) >= FLIGHT_POSES_WANTED:
+                flight_id: str = flights[0]["id"]
+                break
+            time.sleep(0.2)
+    finally:
+        agent.terminate()
+        agent.wait(timeout=15)
+    deadline = time.monotonic() + AGENT_TIMEOUT_S
+    while httpx.get(f"{server.base_url}/api/flights/{flight_id}").json()["state"] != "complete":
+        assert time.monotonic() < deadline, "the flight never completed after landing"
+        time.sleep(0.2)
+    return flight_id
+
+
+@pytest.fixture
+def page() -> Iterator[Page]:
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport=VIEWPORT, accept_downloads=True)
+        finally:
+            browser.close()
+
+
+def _logged_poses(path: Path) -> list[tuple[int, tuple[float, float, float]]]:
+    """(log time, position) of every /tam/pose, read by the independent MCAP + ROS 2 reader."""
+    poses = []
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, message, ros in reader.iter_decoded_messages(topics=[TOPIC_TAM_POSE]):
+            p = ros.pose.pose.position
+            poses.append((message.log_time, (p.x, p.y, p.z)))
+    return poses
+
+
+def test_record_list_download_replay_and_seek(
+    page: Page, recording_server: LiveServer, tmp_path: Path
+) -> None:
+    flight_id = _fly_short_flight(recording_server, tmp_path)
+    page.goto(recording_server.base_url + "/")
+    row = page.locator(f'#flights tr.flight[data-flight="{flight_id}"]')
+    expect(row.locator(".badge")).to_have_text("complete", timeout=UI_TIMEOUT_MS)
+    expect(row.locator(".flight-drone")).to_have_text(DRONE_ID)
+
+    with page.expect_download() as download_info:
+        row.locator(".flight-download").click()
+    log_path = tmp_path / "downloaded.mcap"
+    download_info.value.save_as(log_path)
+    poses = _logged_poses(log_path)
+    assert len(poses) >= FLIGHT_POSES_WANTED
+
+    row.locator(".flight-replay").click()
+    expect(page.locator("#mode")).to_have_text("replay", timeout=UI_TIMEOUT_MS)
+    expect(page.locator("#viser")).to_have_attribute("src", re.compile(r"^/viser-replay/"))
+    start_ns, end_ns = poses[0][0], poses[-1][0]
+    middle_s = round((end_ns - start_ns) / 2 / NS_PER_S, 1)
+    page.fill("#replay-seek", str(middle_s))
+    page.click("#replay-seek-form button")
+    expect(page.locator("#replay-time")).to_contain_text(f"{middle_s:.1f} /", timeout=UI_TIMEOUT_MS)
+
+    t_ns = start_ns + round(middle_s * NS_PER_S)
+    expected = [p for log_ns, p in poses if log_ns <= t_ns][-1]
+    card = page.locator(f'#replay-drones article.drone[data-drone="{DRONE_ID}"] .position')
+    text = f"x {expected[0]:.2f}  y {expected[1]:.2f}  z {expected[2]:.2f} m"
+    expect(card).to_have_text(text, timeout=UI_TIMEOUT_MS)
+    shown = [float(v) for v in re.findall(r"-?\d+\.\d+", card.inner_text())]
+    assert all(abs(a - b) <= POSITION_TOL_M for a, b in zip(shown, expected, strict=True))
+
+    # The replay's own 3D scene has the drone at that pose; the live scene was not touched.
+    session = recording_server.app.state.replay.sessions[0]
+    body = session.scene._drones[DRONE_ID].body
+    assert all(abs(a - b) < 1e-6 for a, b in zip(body.position, expected, strict=True))
+    expect(page.frame_locator("#viser").locator("canvas").first).to_be_visible(
+        timeout=UI_TIMEOUT_MS
+    )
+
+    events = page.evaluate(
+        """() => new Promise((resolve) => {
+            window.addEventListener("tam:mode", (ev) => resolve(ev.detail), { once: true });
+            document.getElementById("replay-live").click();
+        })"""
+    )
+    assert events == {"mode": "live", "flight": None, "t": None}
+    expect(page.locator("#mode")).to_have_text("live")
+    expect(page.locator("#viser")).to_have_attribute("src", "/viser/")
+    deadline = time.monotonic() + 10.0
+    while recording_server.app.state.replay.sessions:
+        assert time.monotonic() < deadline, "back to live did not close the replay session"
+        page.wait_for_timeout(100)

@@ -1,0 +1,291 @@
+// TAM operator UI: the flight list and the replay timeline. Plain JS, no build step, no CDN.
+// A replay is a server session (POST /api/replay) with its own 3D scene (the iframe switches to
+// /viser-replay/<session>/) and its own event socket (WS /ws/replay/<session>): pose/status
+// events in the live shapes go to app.js's replay view; clock events move the timeline.
+// Every mode or time change dispatches window "tam:mode" {mode, flight, t} (at most ~4×/s).
+"use strict";
+
+const FLIGHTS_POLL_MS = 5000;
+const MODE_EVENT_MIN_MS = 250;
+const LIVE_VISER_URL = "/viser/";
+
+let replay = null; // {session, flight, start, end, ws, playing, t}
+let dragging = false;
+let lastModeEventMs = 0;
+let lastModeT = null;
+let pendingModeTimer = null;
+
+function el(id) {
+  return document.getElementById(id);
+}
+
+function say(text) {
+  el("replay-msg").textContent = text || "";
+}
+
+// ---------------------------------------------------------------- tam:mode
+function dispatchMode(force) {
+  const detail = replay
+    ? { mode: "replay", flight: replay.flight, t: replay.t }
+    : { mode: "live", flight: null, t: null };
+  const now = Date.now();
+  if (!force && replay && detail.t === lastModeT) return;
+  const wait = MODE_EVENT_MIN_MS - (now - lastModeEventMs);
+  if (!force && wait > 0) {
+    if (pendingModeTimer === null) {
+      pendingModeTimer = setTimeout(() => {
+        pendingModeTimer = null;
+        dispatchMode(false);
+      }, wait);
+    }
+    return;
+  }
+  lastModeEventMs = now;
+  lastModeT = detail.t;
+  window.dispatchEvent(new CustomEvent("tam:mode", { detail }));
+}
+
+// ---------------------------------------------------------------- flight list
+function fmtStart(startS) {
+  if (typeof startS !== "number") return "—";
+  const d = new Date(startS * 1000);
+  const pad = (n) => String(n).padStart(2, "0");
+  return `${d.getFullYear()}-${pad(d.getMonth() + 1)}-${pad(d.getDate())} ${pad(d.getHours())}:${pad(d.getMinutes())}:${pad(d.getSeconds())}`;
+}
+
+function fmtDuration(s) {
+  if (typeof s !== "number" || !Number.isFinite(s)) return "—";
+  const m = Math.floor(s / 60);
+  return m > 0 ? `${m} min ${(s - 60 * m).toFixed(0)} s` : `${s.toFixed(1)} s`;
+}
+
+function renderFlights(flights) {
+  const body = el("flights").querySelector("tbody");
+  const template = el("flight-row").content.firstElementChild;
+  el("no-flights").classList.toggle("hidden", flights.length > 0);
+  body.replaceChildren(
+    ...flights.map((f) => {
+      const tr = template.cloneNode(true);
+      tr.dataset.flight = f.id;
+      tr.classList.toggle("selected", replay !== null && replay.flight === f.id);
+      const badge = tr.querySelector(".badge");
+      badge.textContent = f.state;
+      badge.className = `badge badge-${f.state}`;
+      if (f.error) badge.title = f.error;
+      tr.querySelector(".flight-drone").textContent = f.drone;
+      tr.querySelector(".flight-start").textContent = fmtStart(f.start);
+      tr.querySelector(".flight-duration").textContent = fmtDuration(f.duration);
+      const link = tr.querySelector(".flight-download");
+      link.href = `/api/flights/${encodeURIComponent(f.id)}/log.mcap`;
+      link.setAttribute("download", `${f.id}.mcap`);
+      const button = tr.querySelector(".flight-replay");
+      button.disabled = f.state === "recording" || f.state === "corrupt";
+      button.title = button.disabled ? `cannot replay a ${f.state} flight` : "replay this flight";
+      button.addEventListener("click", () => startReplay(f.id));
+      return tr;
+    }),
+  );
+}
+
+async function loadFlights() {
+  try {
+    const r = await fetch("/api/flights", { credentials: "same-origin" });
+    if (r.ok) renderFlights(await r.json());
+  } catch (err) {
+    // the live banner says when the server is unreachable
+  }
+  loadRecorder();
+}
+
+async function loadRecorder() {
+  const line = el("recorder");
+  try {
+    const r = await fetch("/api/flights/recorder", { credentials: "same-origin" });
+    if (!r.ok) {
+      line.textContent = "";
+      return;
+    }
+    const rec = await r.json();
+    const parts = [];
+    const recording = Array.isArray(rec.recording) ? rec.recording : [];
+    parts.push(recording.length ? `recording ${recording.join(", ")}` : "recorder idle");
+    if (typeof rec.free_bytes === "number") parts.push(`${(rec.free_bytes / 1e9).toFixed(1)} GB free`);
+    const refused = rec.refused && typeof rec.refused === "object" ? Object.entries(rec.refused) : [];
+    for (const [droneId, why] of refused) parts.push(`${droneId} not recorded: ${why}`);
+    line.textContent = parts.join(" · ");
+    line.classList.toggle("warn", refused.length > 0);
+  } catch (err) {
+    line.textContent = "";
+  }
+}
+
+// ---------------------------------------------------------------- timeline
+function showClock() {
+  if (!replay) return;
+  const offset = Math.max(0, replay.t - replay.start);
+  const total = Math.max(0, replay.end - replay.start);
+  const slider = el("replay-slider");
+  slider.max = String(total);
+  if (!dragging) slider.value = String(offset);
+  el("replay-time").textContent = `${offset.toFixed(1)} / ${total.toFixed(1)} s`;
+  el("replay-play").innerHTML = replay.playing ? "&#x23F8;" : "&#x25B6;";
+  el("replay-play").dataset.playing = replay.playing ? "1" : "0";
+  window.TAM.setReplayClock(replay.t);
+}
+
+function send(command) {
+  if (replay && replay.ws && replay.ws.readyState === WebSocket.OPEN) {
+    replay.ws.send(JSON.stringify(command));
+  }
+}
+
+function onReplayEvent(ev) {
+  if (!ev || typeof ev !== "object" || !replay) return;
+  if (ev.type === "replay") {
+    replay.t = ev.t;
+    replay.start = ev.start;
+    replay.end = ev.end;
+    replay.playing = Boolean(ev.playing);
+    el("replay-speed").value = String(ev.speed);
+    showClock();
+    dispatchMode(false);
+    return;
+  }
+  if (ev.type === "error") {
+    say(ev.detail || "error");
+    return;
+  }
+  window.TAM.handleReplayEvent(ev);
+}
+
+function openSocket(session) {
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}${session.ws_url}`;
+  const ws = new WebSocket(url);
+  ws.onmessage = (msg) => {
+    try {
+      onReplayEvent(JSON.parse(msg.data));
+    } catch (err) {
+      console.warn("bad replay event", err);
+    }
+  };
+  ws.onclose = () => {
+    if (replay && replay.ws === ws) say("replay connection closed; back to live to start again");
+  };
+  return ws;
+}
+
+async function startReplay(flightId) {
+  say("");
+  if (replay) await stopReplay(false);
+  let session;
+  try {
+    const r = await fetch("/api/replay", {
+      method: "POST",
+      credentials: "same-origin",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ flight: flightId }),
+    });
+    session = await r.json().catch(() => ({}));
+    if (!r.ok) {
+      alertReplay(session.detail || `cannot replay (${r.status})`);
+      return;
+    }
+  } catch (err) {
+    alertReplay("server unreachable");
+    return;
+  }
+  replay = {
+    session: session.session,
+    flight: session.flight,
+    start: session.start,
+    end: session.end,
+    t: session.t,
+    playing: false,
+    ws: null,
+  };
+  replay.ws = openSocket(session);
+  el("viser").src = session.viser_url;
+  el("replay-flight").textContent = `${session.flight} (${session.drone})`;
+  el("replay-bar").classList.remove("hidden");
+  window.TAM.setMode("replay");
+  showClock();
+  dispatchMode(true);
+  loadFlights();
+}
+
+function alertReplay(text) {
+  el("replay-bar").classList.remove("hidden");
+  say(text);
+}
+
+async function stopReplay(toLive) {
+  const old = replay;
+  replay = null;
+  if (old) {
+    if (old.ws) old.ws.close();
+    fetch(`/api/replay/${encodeURIComponent(old.session)}`, {
+      method: "DELETE",
+      credentials: "same-origin",
+    }).catch(() => {});
+  }
+  if (toLive) {
+    el("viser").src = LIVE_VISER_URL;
+    el("replay-bar").classList.add("hidden");
+    say("");
+    window.TAM.setMode("live");
+    dispatchMode(true);
+    loadFlights();
+  }
+}
+
+function seekOffset(offsetS) {
+  if (!Number.isFinite(offsetS)) {
+    say("type a time in seconds from the start");
+    return;
+  }
+  say("");
+  send({ cmd: "seek", offset_s: offsetS });
+}
+
+el("replay-play").addEventListener("click", () => {
+  if (replay) send({ cmd: replay.playing ? "pause" : "play" });
+});
+el("replay-step-back").addEventListener("click", () =>
+  send({ cmd: "step", direction: -1, what: el("replay-step-what").value }),
+);
+el("replay-step-fwd").addEventListener("click", () =>
+  send({ cmd: "step", direction: 1, what: el("replay-step-what").value }),
+);
+el("replay-speed").addEventListener("change", (ev) =>
+  send({ cmd: "speed", value: Number(ev.target.value) }),
+);
+el("replay-slider").addEventListener("input", (ev) => {
+  dragging = true;
+  if (replay) {
+    const total = Math.max(0, replay.end - replay.start);
+    el("replay-time").textContent = `${Number(ev.target.value).toFixed(1)} / ${total.toFixed(1)} s`;
+  }
+});
+el("replay-slider").addEventListener("change", (ev) => {
+  dragging = false;
+  seekOffset(Number(ev.target.value));
+});
+el("replay-seek-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  const raw = el("replay-seek").value;
+  seekOffset(raw === "" ? NaN : Number(raw));
+});
+el("replay-live").addEventListener("click", () => stopReplay(true));
+window.addEventListener("pagehide", () => {
+  // Best effort; a session no page is connected to is closed by the server's idle timeout.
+  if (replay) {
+    fetch(`/api/replay/${encodeURIComponent(replay.session)}`, {
+      method: "DELETE",
+      credentials: "same-origin",
+      keepalive: true,
+    }).catch(() => {});
+  }
+});
+
+loadFlights();
+setInterval(loadFlights, FLIGHTS_POLL_MS);

@@ -1,0 +1,158 @@
+"""The calibration page in a real browser against a real simulated agent (``tam agent --sim``)
+over real Zenoh: the slider changes the preview, apply reaches the agent, a restarted agent
+keeps the value."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import uvicorn
+from playwright.sync_api import Page, expect, sync_playwright
+
+from server.app import create_app
+from server.calibration import calibration_extension
+from server.settings import load_settings
+from tests.e2e.conftest import free_port
+from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+
+OPERATOR_PASSWORD = "operator-password-1"
+START_TIMEOUT_S = 20.0
+AGENT_TIMEOUT_MS = 60_000
+SIM_TRUE_ZERO_RAD = 0.0375  # the static scenario's zero angle (DEFAULT_ZERO_ANGLE_RAD)
+
+if not CHROMIUM.exists():
+    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
+
+
+@dataclass
+class Station:
+    base_url: str
+    endpoint: str
+
+
+@pytest.fixture
+def station(tmp_path: Path) -> Iterator[Station]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    settings = load_settings(
+        operator_password=OPERATOR_PASSWORD,
+        viewer_password="viewer-password-1",
+        secret_key="a-test-secret-key-that-is-long-enough",
+        zenoh_listen=[endpoint],
+        data_dir=tmp_path / "data",
+    )
+    app = create_app(settings, extensions=[calibration_extension])
+    port = free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "server did not start"
+        time.sleep(0.05)
+    try:
+        yield Station(f"http://127.0.0.1:{port}", endpoint)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15.0)
+
+
+def start_agent(endpoint: str, folder: Path) -> subprocess.Popen[bytes]:
+    """``tam agent --sim`` hovering before a wall, its calibration file in ``folder``."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "agent.cli", "agent", "--sim", "--scenario", "static",
+         "--drone-id", "d1", "--zenoh-connect", endpoint,
+         "--calibration-file", str(folder / "d1.calibration.json"),
+         "--record-dir", str(folder / "raw")],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+
+
+def stop_agent(agent: subprocess.Popen[bytes]) -> None:
+    agent.terminate()
+    try:
+        agent.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        agent.kill()
+        agent.wait()
+
+
+@pytest.fixture
+def page() -> Iterator[Page]:
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport=VIEWPORT)
+        finally:
+            browser.close()
+
+
+def _calibration(page: Page, base_url: str) -> dict[str, object]:
+    r = page.request.get(f"{base_url}/api/drones/d1/calibration")
+    assert r.ok, r.text()
+    data: dict[str, object] = r.json()
+    return data
+
+
+def _wait_calibration(page: Page, base_url: str, timeout_s: float) -> dict[str, object]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        r = page.request.get(f"{base_url}/api/drones/d1/calibration")
+        if r.ok:
+            data: dict[str, object] = r.json()
+            return data
+        assert time.monotonic() < deadline, f"agent never answered: {r.status} {r.text()}"
+        time.sleep(0.2)
+
+
+def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path: Path) -> None:
+    agent = start_agent(station.endpoint, tmp_path)
+    try:
+        login = page.request.post(f"{station.base_url}/api/login",
+                                  data={"password": OPERATOR_PASSWORD})  # fmt: skip
+        assert login.ok
+        page.goto(f"{station.base_url}/calibration")
+        expect(page.locator("#cal-online")).to_have_text("online", timeout=AGENT_TIMEOUT_MS)
+        expect(page.locator("#cal-in-force")).to_contain_text(f"{SIM_TRUE_ZERO_RAD:.6f} rad",
+                                                             timeout=AGENT_TIMEOUT_MS)  # fmt: skip
+        expect(page.locator("#cal-points")).not_to_have_text("0", timeout=AGENT_TIMEOUT_MS)
+        # With the true zero angle the wall in front is square to the nose.
+        yaw = page.locator("#cal-wall-yaw").inner_text()
+        assert abs(float(yaw.rstrip("°"))) < 0.5, yaw
+        before = page.eval_on_selector("#cal-top-view", "c => c.toDataURL()")
+
+        page.eval_on_selector(
+            "#cal-slider",
+            "el => { el.value = String(Number(el.value) + 3); "
+            "el.dispatchEvent(new Event('input')); }",
+        )
+        expect(page.locator("#cal-delta")).to_have_text("+3.00°")
+        after = page.eval_on_selector("#cal-top-view", "c => c.toDataURL()")
+        assert after != before, "the preview did not change with the slider"
+        moved_yaw = float(page.locator("#cal-wall-yaw").inner_text().rstrip("°"))
+        assert abs(abs(moved_yaw) - 3.0) < 0.5, moved_yaw  # the wall turned by the change
+        candidate_deg = float(page.locator("#cal-candidate").input_value())
+        page.screenshot(path=str(tmp_path / "calibration.png"))  # for a human look
+
+        page.on("dialog", lambda dialog: dialog.accept())
+        page.click("#cal-apply")
+        expect(page.locator("#cal-apply-msg")).to_contain_text("in force", timeout=10_000)
+        applied = float(_calibration(page, station.base_url)["zero_angle_rad"])  # type: ignore[arg-type]
+        assert applied == pytest.approx(candidate_deg * 3.141592653589793 / 180, abs=1e-9)
+        expect(page.locator("#cal-history tbody tr")).to_have_count(1, timeout=10_000)
+
+        stop_agent(agent)
+        agent = start_agent(station.endpoint, tmp_path)
+        restarted = _wait_calibration(page, station.base_url, AGENT_TIMEOUT_MS / 1000)
+        assert restarted["zero_angle_rad"] == applied
+        assert len(restarted["history"]) == 1  # type: ignore[arg-type]
+    finally:
+        stop_agent(agent)

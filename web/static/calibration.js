@@ -1,0 +1,327 @@
+// Laser zero-angle calibration page (issue #7). The last sweep comes in polar form (range, beam
+// angle, encoder angle per point, base_link → laser_mount), so any candidate zero angle is
+// re-projected here, instantly: p_mount = (r cos a, r sin a cos t, r sin a sin t) with
+// t = encoder + zero (DESIGN §3), p_base = R_bm p_mount + t_bm.
+"use strict";
+
+const DEG = Math.PI / 180;
+const SLIDER_HALF_RANGE_DEG = 10;
+const PREVIEW_PERIOD_MS = 1000;
+const STATE_PERIOD_MS = 2000;
+const ESTIMATE_POLL_MS = 500;
+const FRONT_MIN_M = 0.8;
+const FRONT_HALF_ANGLE = 40 * DEG;
+const WALL_BAND_M = 1.0;
+
+const $ = (id) => document.getElementById(id);
+const state = {
+  drone: null, picked: null, inForce: null, candidate: null, touched: false, preview: null,
+  estimate: null, estimating: false,
+};
+
+async function api(path, options = {}) {
+  const init = { credentials: "same-origin", ...options };
+  if (init.json !== undefined) {
+    init.body = JSON.stringify(init.json);
+    init.headers = { "Content-Type": "application/json" };
+    delete init.json;
+  }
+  let response;
+  try {
+    response = await fetch(path, init);
+  } catch (err) {
+    return { ok: false, status: 0, body: { detail: `server unreachable (${err})` } };
+  }
+  let body = null;
+  try { body = await response.json(); } catch (_) { body = { detail: response.statusText }; }
+  return { ok: response.ok, status: response.status, body };
+}
+
+function showError(message) {
+  const el = $("cal-error");
+  el.textContent = message || "";
+  el.classList.toggle("hidden", !message);
+}
+
+function fmtDeg(rad, digits = 2) { return `${(rad / DEG).toFixed(digits)}°`; }
+function fmtTime(epochS) { return epochS ? new Date(epochS * 1000).toLocaleString() : "–"; }
+
+// -- projection -------------------------------------------------------------------------------
+
+function project(preview, zeroRad) {
+  const { ranges_m: r, encoder_rad: enc, alpha_rad: alpha, beams } = preview;
+  const T = preview.T_base_mount;
+  const n = r.length;
+  const out = new Float32Array(n * 3);
+  let m = 0;
+  for (let i = 0; i < n; i++) {
+    const range = r[i];
+    if (!(range > 0)) continue;
+    const a = alpha[i % beams];
+    const t = enc[i] + zeroRad;
+    const x = range * Math.cos(a), rs = range * Math.sin(a);
+    const y = rs * Math.cos(t), z = rs * Math.sin(t);
+    out[m++] = T[0][0] * x + T[0][1] * y + T[0][2] * z + T[0][3];
+    out[m++] = T[1][0] * x + T[1][1] * y + T[1][2] * z + T[1][3];
+    out[m++] = T[2][0] * x + T[2][1] * y + T[2][2] * z + T[2][3];
+  }
+  return out.subarray(0, m);
+}
+
+function frontMask(p, laserZ) {
+  const keep = [];
+  for (let i = 0; i < p.length; i += 3) {
+    const x = p[i], y = p[i + 1], z = p[i + 2];
+    if (x > FRONT_MIN_M && Math.abs(Math.atan2(y, x)) < FRONT_HALF_ANGLE &&
+        Math.abs(z - laserZ) < WALL_BAND_M) keep.push(i);
+  }
+  return keep;
+}
+
+// Yaw of the normal of the dominant line through the front points (top view): 0 when the
+// wall in front is square to the nose.
+function wallYaw(p, laserZ) {
+  const idx = frontMask(p, laserZ);
+  if (idx.length < 50) return null;
+  let mx = 0, my = 0;
+  for (const i of idx) { mx += p[i]; my += p[i + 1]; }
+  mx /= idx.length; my /= idx.length;
+  let sxx = 0, sxy = 0, syy = 0;
+  for (const i of idx) {
+    const dx = p[i] - mx, dy = p[i + 1] - my;
+    sxx += dx * dx; sxy += dx * dy; syy += dy * dy;
+  }
+  const lineAngle = 0.5 * Math.atan2(2 * sxy, sxx - syy); // direction of largest spread
+  let yaw = lineAngle - Math.PI / 2; // the normal
+  while (yaw > Math.PI / 2) yaw -= Math.PI;
+  while (yaw < -Math.PI / 2) yaw += Math.PI;
+  return yaw;
+}
+
+function drawView(canvas, clouds, axes) {
+  const ctx = canvas.getContext("2d");
+  const w = canvas.width, h = canvas.height;
+  ctx.fillStyle = "#0c0d0f";
+  ctx.fillRect(0, 0, w, h);
+  const extent = Math.max(2, Number($("cal-extent").value) || 8);
+  const scale = Math.min(w, h) / (2 * extent);
+  const cx = w / 2, cy = h / 2;
+  ctx.strokeStyle = "#333";
+  ctx.beginPath(); ctx.moveTo(0, cy); ctx.lineTo(w, cy); ctx.moveTo(cx, 0); ctx.lineTo(cx, h);
+  ctx.stroke();
+  const frontOnly = $("cal-front-only").checked;
+  for (const { points, colour } of clouds) {
+    ctx.fillStyle = colour;
+    for (let i = 0; i < points.length; i += 3) {
+      const x = points[i], y = points[i + 1], z = points[i + 2];
+      if (frontOnly && !(x > FRONT_MIN_M && Math.abs(Math.atan2(y, x)) < FRONT_HALF_ANGLE)) continue;
+      const [u, v] = axes(x, y, z);
+      const sx = cx + u * scale, sy = cy - v * scale;
+      if (sx >= 0 && sx < w && sy >= 0 && sy < h) ctx.fillRect(sx, sy, 1.5, 1.5);
+    }
+  }
+}
+
+function draw() {
+  const preview = state.preview;
+  if (!preview || state.candidate === null) return;
+  const css = getComputedStyle(document.documentElement);
+  const inForce = state.inForce ?? preview.zero_angle_rad;
+  const force = project(preview, inForce);
+  const cand = project(preview, state.candidate);
+  const clouds = [
+    { points: force, colour: css.getPropertyValue("--force").trim() || "#7f8c9a" },
+    { points: cand, colour: css.getPropertyValue("--cand").trim() || "#ff9f1a" },
+  ];
+  drawView($("cal-top-view"), clouds, (x, y) => [-y, x]);
+  drawView($("cal-side-view"), clouds, (x, _y, z) => [x, z]);
+  $("cal-points").textContent = String(cand.length / 3);
+  $("cal-sweep-time").textContent = new Date(preview.t0_ns / 1e6).toLocaleTimeString();
+  const yaw = wallYaw(cand, preview.T_base_mount[2][3]);
+  $("cal-wall-yaw").textContent = yaw === null ? "no wall in front" : fmtDeg(yaw, 3);
+}
+
+// -- candidate --------------------------------------------------------------------------------
+
+function setCandidate(rad, fromUser) {
+  state.candidate = rad;
+  if (fromUser) state.touched = true;
+  const deg = rad / DEG;
+  $("cal-candidate").value = deg.toFixed(2);
+  $("cal-candidate-rad").textContent = `${rad.toFixed(6)} rad`;
+  const slider = $("cal-slider");
+  if (deg < Number(slider.min) || deg > Number(slider.max)) centreSlider(deg);
+  slider.value = deg.toFixed(2);
+  const delta = state.inForce === null ? 0 : rad - state.inForce;
+  $("cal-delta").textContent = `${delta >= 0 ? "+" : ""}${(delta / DEG).toFixed(2)}°`;
+  draw();
+}
+
+function centreSlider(deg) {
+  const slider = $("cal-slider");
+  slider.min = (deg - SLIDER_HALF_RANGE_DEG).toFixed(2);
+  slider.max = (deg + SLIDER_HALF_RANGE_DEG).toFixed(2);
+}
+
+// -- server state -----------------------------------------------------------------------------
+
+async function loadDrones() {
+  const res = await api("/api/drones");
+  if (!res.ok) {
+    showError(res.status === 401 ? "log in to see the drones" : res.body.detail);
+    return;
+  }
+  const select = $("cal-drone");
+  const ids = res.body.map((d) => d.id);
+  const wanted = state.picked ?? state.drone ??
+    new URLSearchParams(location.search).get("drone") ?? ids[0];
+  state.picked = null;
+  if (select.options.length !== ids.length || [...select.options].some((o, i) => o.value !== ids[i])) {
+    select.innerHTML = "";
+    for (const id of ids) select.add(new Option(id, id));
+  }
+  if (wanted && ids.includes(wanted)) select.value = wanted;
+  const chosen = select.value || null;
+  if (chosen !== state.drone) {
+    state.drone = chosen;
+    state.inForce = null;
+    state.touched = false;
+    state.preview = null;
+    await refresh();
+  }
+  const drone = res.body.find((d) => d.id === state.drone);
+  const pill = $("cal-online");
+  pill.textContent = drone ? (drone.online ? "online" : "offline") : "no drone";
+  pill.classList.toggle("online", Boolean(drone && drone.online));
+}
+
+async function loadCalibration() {
+  if (!state.drone) return;
+  const res = await api(`/api/drones/${encodeURIComponent(state.drone)}/calibration`);
+  if (!res.ok) { showError(`calibration: ${res.body.detail}`); return; }
+  showError("");
+  const cal = res.body;
+  const changed = state.inForce !== cal.zero_angle_rad;
+  state.inForce = cal.zero_angle_rad;
+  $("cal-in-force").textContent = `${fmtDeg(cal.zero_angle_rad, 3)} (${cal.zero_angle_rad.toFixed(6)} rad)`;
+  $("cal-source").textContent = cal.source;
+  $("cal-changed").textContent = fmtTime(cal.changed_at);
+  const body = $("cal-history").tBodies[0];
+  body.innerHTML = "";
+  for (const c of [...cal.history].reverse()) {
+    const row = body.insertRow();
+    for (const text of [fmtTime(c.changed_at), (c.old_zero_angle_rad / DEG).toFixed(3),
+      (c.zero_angle_rad / DEG).toFixed(3), c.method, c.by]) row.insertCell().textContent = text;
+  }
+  if (changed && !state.touched) {
+    centreSlider(cal.zero_angle_rad / DEG);
+    setCandidate(cal.zero_angle_rad, false);
+  } else if (state.candidate !== null) {
+    setCandidate(state.candidate, false);
+  }
+}
+
+async function loadPreview() {
+  if (!state.drone) return;
+  const res = await api(`/api/drones/${encodeURIComponent(state.drone)}/calibration/preview`);
+  if (!res.ok) { $("cal-sweep-time").textContent = res.body.detail; return; }
+  state.preview = res.body;
+  if (state.candidate === null) setCandidate(res.body.zero_angle_rad, false);
+  draw();
+}
+
+async function refresh() { await loadCalibration(); await loadPreview(); }
+
+// -- actions ----------------------------------------------------------------------------------
+
+async function apply() {
+  const msg = $("cal-apply-msg");
+  if (!state.drone || state.candidate === null) return;
+  const path = `/api/drones/${encodeURIComponent(state.drone)}/calibration`;
+  const body = { zero_angle_rad: state.candidate, expected_zero_angle_rad: state.inForce };
+  let res = await api(path, { method: "PUT", json: body });
+  if (res.status === 409 && /flying/.test(res.body.detail)) {
+    if (!window.confirm(`${res.body.detail}\n\nApply anyway?`)) {
+      msg.textContent = "not applied (drone flying)"; msg.className = "err"; return;
+    }
+    res = await api(path, { method: "PUT", json: { ...body, confirm_flying: true } });
+  }
+  if (!res.ok) {
+    msg.textContent = res.status === 401 || res.status === 403
+      ? "log in as operator to apply" : res.body.detail;
+    msg.className = "err";
+    return;
+  }
+  msg.textContent = `in force: ${fmtDeg(res.body.zero_angle_rad, 3)}`;
+  msg.className = "ok";
+  state.touched = false;
+  await loadCalibration();
+}
+
+async function estimate() {
+  if (!state.drone || state.estimating) return;
+  const out = $("cal-estimate-out");
+  const path = `/api/drones/${encodeURIComponent(state.drone)}/calibration/estimate`;
+  const res = await api(path, { method: "POST",
+    json: { method: $("cal-method").value, seconds: Number($("cal-seconds").value) } });
+  if (!res.ok) { out.textContent = res.body.detail; return; }
+  state.estimating = true;
+  out.textContent = "estimating…";
+  $("cal-use-estimate").classList.add("hidden");
+  try {
+    let job = res.body;
+    while (job.state === "running") {
+      await new Promise((r) => setTimeout(r, ESTIMATE_POLL_MS));
+      const poll = await api(path);
+      if (!poll.ok) { out.textContent = poll.body.detail; return; }
+      job = poll.body;
+    }
+    if (job.state === "done" && job.result) {
+      const e = job.result;
+      state.estimate = e.zero_angle_rad;
+      out.textContent = `${fmtDeg(e.zero_angle_rad, 3)} ± ${fmtDeg(e.sigma_rad, 3)} (${e.method}, ` +
+        `${e.samples} samples over ${((e.span_end_ns - e.span_start_ns) / 1e9).toFixed(1)} s)`;
+      $("cal-use-estimate").classList.remove("hidden");
+    } else {
+      out.textContent = `no estimate: ${job.error}`;
+    }
+  } finally {
+    state.estimating = false;
+  }
+}
+
+async function login(ev) {
+  ev.preventDefault();
+  const res = await api("/api/login", { method: "POST", json: { password: $("cal-password").value } });
+  $("cal-password").value = "";
+  showError(res.ok ? "" : "wrong password");
+  if (res.ok) await loadDrones();
+}
+
+function wire() {
+  $("cal-slider").addEventListener("input", (ev) => setCandidate(Number(ev.target.value) * DEG, true));
+  $("cal-candidate").addEventListener("change", (ev) => {
+    const deg = Number(ev.target.value);
+    if (Number.isFinite(deg) && deg > -180 && deg <= 180) setCandidate(deg * DEG, true);
+    else showError("the zero angle must be a number of degrees in (-180, 180]");
+  });
+  $("cal-reset").addEventListener("click", () => {
+    state.touched = false;
+    if (state.inForce !== null) setCandidate(state.inForce, false);
+  });
+  $("cal-apply").addEventListener("click", apply);
+  $("cal-estimate").addEventListener("click", estimate);
+  $("cal-use-estimate").addEventListener("click", () => {
+    if (state.estimate !== null) setCandidate(state.estimate, true);
+  });
+  $("cal-drone").addEventListener("change", (ev) => { state.picked = ev.target.value; loadDrones(); });
+  $("cal-extent").addEventListener("change", draw);
+  $("cal-front-only").addEventListener("change", draw);
+  $("cal-login").addEventListener("submit", login);
+}
+
+wire();
+loadDrones();
+setInterval(loadDrones, STATE_PERIOD_MS);
+setInterval(loadCalibration, STATE_PERIOD_MS);
+setInterval(loadPreview, PREVIEW_PERIOD_MS);

@@ -1,0 +1,113 @@
+"""Camera frusta of tagged images in a viser scene, each showing its image (thumbnail).
+
+``ImageFrusta(scene)`` keeps one frustum per image under ``/images/<flight>/<name>``: call
+:meth:`ImageFrusta.show` with a flight's tagged records (replay: on seek / flight change) or
+:meth:`ImageFrusta.add` as images arrive (live). viser frusta use the OpenCV camera convention,
+as our tags do, so the pose goes in unchanged (quaternion converted to wxyz at this edge).
+Clicking a frustum calls ``on_select(record)`` (the page can then highlight it in the gallery).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import viser
+from PIL import Image
+
+from server.images.store import ImageRecord
+from shared import se3
+
+log = logging.getLogger(__name__)
+
+FRUSTUM_SCALE_M = 0.6
+FRUSTUM_COLOUR = (240, 170, 40)
+SELECTED_COLOUR = (40, 200, 255)
+ROOT = "/images"
+
+
+def _frustum_pose(record: ImageRecord) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    assert record.tag.T_odom_camera is not None
+    t, q_xyzw = se3.to_translation_quaternion(record.tag.T_odom_camera)
+    return se3.quat_xyzw_to_wxyz(q_xyzw), t
+
+
+def _fov(record: ImageRecord) -> tuple[float, float]:
+    """(vertical fov rad, aspect) from the intrinsics, or a 60° guess."""
+    k = record.intrinsics
+    aspect = record.width / record.height if record.height else 4 / 3
+    if k is None:
+        return math.radians(60.0) / aspect, aspect
+    return 2.0 * math.atan(k.height / 2.0 / k.fy), k.width / k.height
+
+
+def _load_rgb(path: Path) -> npt.NDArray[np.uint8] | None:
+    try:
+        with Image.open(path) as image:
+            return np.asarray(image.convert("RGB"))
+    except OSError:
+        return None
+
+
+class ImageFrusta:
+    """The frusta of one scene (live view or one replay session)."""
+
+    def __init__(
+        self,
+        scene: viser.SceneApi,
+        thumbnail_of: Callable[[ImageRecord], Path],
+        on_select: Callable[[ImageRecord], None] | None = None,
+    ) -> None:
+        self._scene = scene
+        self._thumbnail_of = thumbnail_of
+        self._on_select = on_select
+        self._handles: dict[str, viser.CameraFrustumHandle] = {}
+
+    @property
+    def names(self) -> list[str]:
+        return sorted(self._handles)
+
+    def add(self, record: ImageRecord) -> None:
+        """Draw (or redraw) one image's frustum; untagged images have none."""
+        key = f"{ROOT}/{record.flight}/{record.name.replace('.', '_')}"
+        old = self._handles.pop(key, None)
+        if old is not None:
+            old.remove()
+        if record.tag.T_odom_camera is None:
+            return
+        wxyz, position = _frustum_pose(record)
+        fov, aspect = _fov(record)
+        handle = self._scene.add_camera_frustum(
+            key,
+            fov=fov,
+            aspect=aspect,
+            scale=FRUSTUM_SCALE_M,
+            color=FRUSTUM_COLOUR,
+            image=_load_rgb(self._thumbnail_of(record)),
+            format="jpeg",
+            wxyz=wxyz,
+            position=position,
+        )
+        if self._on_select is not None:
+            select = self._on_select
+
+            @handle.on_click
+            def _(_event: object) -> None:
+                select(record)
+
+        self._handles[key] = handle
+
+    def show(self, records: list[ImageRecord]) -> None:
+        """Exactly these images' frusta (others removed)."""
+        self.clear()
+        for record in records:
+            self.add(record)
+
+    def clear(self) -> None:
+        for handle in self._handles.values():
+            handle.remove()
+        self._handles.clear()

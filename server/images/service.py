@@ -1,0 +1,309 @@
+"""Inspection images on the server: live ones from Zenoh, uploads, retagging, export entries.
+
+Live images arrive as raw ``/camera/image/compressed`` payloads (a registry raw listener, so none
+is dropped by the ingest's latest-wins slots) and are handled on one worker thread: decode, wait
+up to :data:`POSE_WAIT_S` for a pose at or after the exposure (poses arrive with some latency),
+tag against the drone's recent poses, store the image and its thumbnail under the drone's
+recording flight, and record the tag into that flight's MCAP as ``/tam/image_tag``
+(``std_msgs/msg/String``, the JSON of :meth:`ImageRecord.to_dict` minus the retag history,
+log time = receive time). Uploads are tagged against the whole flight's recorded trajectory.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.camera.exif import read_exposure
+from server.images.decode import check_jpeg
+from server.images.errors import ImageRejected, ImagesError
+from server.images.poses import PoseHistory
+from server.images.store import ImageRecord, ImageStore, safe_name
+from server.inspection import ExportImage, ZipEntry
+from shared import camera, msgs, se3, tagging
+from shared.topics import TOPIC_CAMERA, TOPIC_TAM_POSE, TOPIC_TYPES
+
+log = logging.getLogger(__name__)
+
+TOPIC_IMAGE_TAG = "/tam/image_tag"
+TOPIC_TYPE_CAMERA = TOPIC_TYPES[TOPIC_CAMERA]
+IMAGE_TAG_TYPE = "std_msgs/msg/String"
+POSE_WAIT_S = 1.0
+"""A live image waits this long for a pose after its exposure before it is tagged anyway."""
+QUEUE_SIZE = 64
+SOURCE_LIVE = "live"
+SOURCE_UPLOAD = "upload"
+
+
+class FlightsLike(Protocol):
+    """What the service needs of ``app.state.flights`` (:class:`server.flights.FlightLibrary`)."""
+
+    def path_of(self, flight_id: str) -> Any: ...
+
+    def active_flight(self, drone_id: str) -> str | None: ...
+
+    def write_message(
+        self, drone_id: str, topic: str, type_name: str, log_time_ns: int, payload: bytes
+    ) -> bool: ...
+
+    def trajectory(
+        self, flight_id: str
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]: ...
+
+    def info(self, flight_id: str) -> Any: ...
+
+
+ImageListener = Callable[[ImageRecord], None]
+
+
+class ImageService:
+    """Tags and stores images; see the module docstring."""
+
+    def __init__(
+        self,
+        store: ImageStore,
+        flights: FlightsLike,
+        T_base_camera: npt.ArrayLike | None = None,
+        intrinsics: camera.PinholeIntrinsics | None = None,
+        is_online: Callable[[str], bool] = lambda _drone: True,
+    ) -> None:
+        self.store = store
+        self.flights = flights
+        self.poses = PoseHistory()
+        self.T_base_camera = np.asarray(
+            camera.camera_mount() if T_base_camera is None else T_base_camera, dtype=np.float64
+        )
+        self.live_intrinsics = intrinsics or camera.PinholeIntrinsics.from_hfov()
+        """The drone camera's intrinsics (the agent does not send them yet: the sim camera's)."""
+        self.is_online = is_online
+        self.counters: Counter[str] = Counter()
+        self._listeners: tuple[ImageListener, ...] = ()
+        self._queue: queue.Queue[tuple[str, int, bytes] | None] = queue.Queue(QUEUE_SIZE)
+        self._thread = threading.Thread(target=self._run, name="tam-images", daemon=True)
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join(timeout=5.0)
+
+    def add_listener(self, callback: ImageListener) -> Callable[[], None]:
+        """``callback(record)`` after every newly stored image (worker or request thread)."""
+        self._listeners = (*self._listeners, callback)
+
+        def remove() -> None:
+            self._listeners = tuple(c for c in self._listeners if c is not callback)
+
+        return remove
+
+    def _notify(self, record: ImageRecord) -> None:
+        for callback in self._listeners:
+            try:
+                callback(record)
+            except Exception:
+                log.exception("image listener failed")
+
+    # -- registry listeners ------------------------------------------------------------------
+    def on_raw(self, drone_id: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
+        """Registry raw listener (Zenoh thread, must not block): keeps every pose (the ingest's
+        latest-wins slots would skip some under load) and queues camera payloads."""
+        if topic == TOPIC_TAM_POSE:
+            self._add_pose(drone_id, raw)
+            return
+        if topic != TOPIC_CAMERA:
+            return
+        try:
+            self._queue.put_nowait((drone_id, recv_time_ns, raw))
+        except queue.Full:
+            self.counters["dropped"] += 1
+            log.warning("image queue full: image from %s dropped", drone_id)
+
+    def _add_pose(self, drone_id: str, raw: bytes) -> None:
+        try:
+            msg = msgs.decode(TOPIC_TYPES[TOPIC_TAM_POSE], raw)
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            T = se3.from_translation_quaternion([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        except (msgs.MessageError, ValueError):
+            return  # the ingest counts malformed payloads
+        if np.isfinite(T).all():
+            self.poses.add(drone_id, msg.header.stamp.to_ns(), T)
+
+    # -- live images -------------------------------------------------------------------------
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self.handle_live(*item)
+            except Exception:
+                self.counters["errors"] += 1
+                log.exception("live image failed")
+
+    def handle_live(self, drone_id: str, recv_time_ns: int, raw: bytes) -> ImageRecord | None:
+        """One received payload → stored, tagged record (None if refused; counted)."""
+        try:
+            msg = msgs.decode(TOPIC_TYPE_CAMERA, raw)
+        except msgs.MessageError as exc:
+            self.counters["malformed"] += 1
+            log.warning("malformed image from %s: %s", drone_id, exc)
+            return None
+        flight_id = self.flights.active_flight(drone_id)
+        if flight_id is None:
+            self.counters["no_flight"] += 1
+            log.warning("image from %s while no flight records: not stored", drone_id)
+            return None
+        try:
+            width, height = check_jpeg(msg.data)
+        except ImageRejected as exc:
+            self.counters["rejected"] += 1
+            log.warning("image from %s refused: %s", drone_id, exc.detail)
+            return None
+        _, sequence = camera.parse_camera_frame_id(msg.header.frame_id)
+        stamp_ns = msg.header.stamp.to_ns()
+        if stamp_ns > 0:
+            self.poses.wait_for(drone_id, stamp_ns, POSE_WAIT_S)
+            stamps, T = self.poses.arrays(drone_id)
+            tag = tagging.tag_image(
+                stamps, T, stamp_ns, self.T_base_camera, drone_offline=not self.is_online(drone_id)
+            )
+        else:  # the agent had no exposure time: the EXIF says why
+            exposure = read_exposure(msg.data)
+            tag = tagging.untagged(exposure.stamp_ns, exposure.reason or tagging.REASON_NO_EXPOSURE)
+        label = f"{sequence:06d}" if sequence is not None else str(recv_time_ns)
+        record = ImageRecord(
+            name=f"{drone_id}-{label}.jpg",
+            flight=flight_id,
+            drone=drone_id,
+            source=SOURCE_LIVE,
+            sha256="",
+            size_bytes=0,
+            width=width,
+            height=height,
+            received_ns=recv_time_ns,
+            tag=tag,
+            sequence=sequence,
+            intrinsics=self._intrinsics_for(width, height),
+        )
+        stored, created = self.store.add(record, msg.data)
+        if not created:
+            self.counters["duplicates"] += 1
+            return stored
+        self.counters["stored"] += 1
+        self.counters[f"tag_{tag.quality}"] += 1
+        self._record_tag(stored)
+        self._notify(stored)
+        return stored
+
+    def _intrinsics_for(self, width: int, height: int) -> camera.PinholeIntrinsics | None:
+        k = self.live_intrinsics
+        return k if (k.width, k.height) == (width, height) else None
+
+    def _record_tag(self, record: ImageRecord) -> None:
+        body = record.to_dict()
+        body.pop("retags", None)
+        payload = msgs.encode(msgs.String(json.dumps(body)))
+        try:
+            written = self.flights.write_message(
+                record.drone, TOPIC_IMAGE_TAG, IMAGE_TAG_TYPE, time.time_ns(), payload
+            )
+        except Exception:
+            log.exception("recording the tag of %s failed", record.name)
+            written = False
+        if not written:
+            self.counters["tag_not_recorded"] += 1
+
+    # -- uploads -----------------------------------------------------------------------------
+    def upload(
+        self,
+        flight_id: str,
+        data: bytes,
+        filename: str | None,
+        clock_offset_s: float | None = None,
+    ) -> tuple[ImageRecord, bool]:
+        """An operator's upload into a flight: checked, matched by EXIF exposure time to the
+        flight's poses, stored. Returns ``(record, created)``; raises :class:`ImageRejected`."""
+        width, height = check_jpeg(data)
+        info = self.flights.info(flight_id)
+        drone = str(getattr(info, "drone", "") or "")
+        exposure = read_exposure(data, clock_offset_s)
+        if exposure.usable:
+            stamps, T = self.flights.trajectory(flight_id)
+            tag = tagging.tag_image(stamps, T, exposure.stamp_ns, self.T_base_camera)
+        else:
+            tag = tagging.untagged(exposure.stamp_ns, exposure.reason or tagging.REASON_NO_EXPOSURE)
+        record = ImageRecord(
+            name=safe_name(filename, "upload"),
+            flight=flight_id,
+            drone=drone,
+            source=SOURCE_UPLOAD,
+            sha256="",
+            size_bytes=0,
+            width=width,
+            height=height,
+            received_ns=time.time_ns(),
+            tag=tag,
+            original_name=filename,
+        )
+        stored, created = self.store.add(record, data)
+        if created:
+            self.counters["uploaded"] += 1
+            self._notify(stored)
+        return stored, created
+
+    # -- retagging and export ----------------------------------------------------------------
+    def retag_flight(self, flight_id: str) -> list[tuple[ImageRecord, tagging.TagChange]]:
+        """Recompute every image's tag against the flight's recorded trajectory (all poses,
+        after any reprocessing); records and returns the changes."""
+        stamps, T = self.flights.trajectory(flight_id)
+        changes: list[tuple[ImageRecord, tagging.TagChange]] = []
+        for record in self.store.records(flight_id):
+            if record.tag.stamp_ns is None or record.tag.reason == tagging.REASON_CLOCK_UNKNOWN:
+                continue
+            if stamps.size == 0:
+                continue
+            change = tagging.retag(record.tag, stamps, T, self.T_base_camera)
+            if change.changed:
+                updated = record.with_retag(change)
+                self.store.update(updated)
+                changes.append((updated, change))
+        return changes
+
+    def export(self, flight_id: str) -> tuple[list[ZipEntry], str]:
+        """The zip's entries after retagging against the recorded trajectory (an unreadable
+        log keeps the stored tags: the export of what is stored must not fail), and the drone."""
+        try:
+            self.retag_flight(flight_id)
+        except Exception:
+            self.counters["retag_errors"] += 1
+            log.exception("retagging flight %s before export failed", flight_id)
+        try:
+            drone = str(getattr(self.flights.info(flight_id), "drone", "") or "")
+        except Exception:
+            drone = ""
+        return self.zip_entries(flight_id), drone
+
+    def zip_entries(self, flight_id: str) -> list[ZipEntry]:
+        return [
+            ZipEntry(
+                ExportImage(r.name, r.tag, r.intrinsics), self.store.image_path(flight_id, r.name)
+            )
+            for r in self.store.records(flight_id)
+        ]
+
+
+def require_flight(flights: FlightsLike, flight_id: str) -> None:
+    """Raise :class:`ImagesError` (→ 404) unless the flight exists."""
+    try:
+        flights.path_of(flight_id)
+    except LookupError:
+        raise ImagesError(f"no flight {flight_id}") from None

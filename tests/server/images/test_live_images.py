@@ -1,0 +1,94 @@
+"""Images over Zenoh: tagged against the drone's poses, listed, served, recorded in the flight."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import zenoh
+from fastapi.testclient import TestClient
+
+from agent.rawlog import RawLogReader
+from server.images.service import TOPIC_IMAGE_TAG
+from shared import camera, msgs, se3, tagging
+from shared.topics import TOPIC_CAMERA
+from tests.server.images.conftest import (
+    BASE_STAMP_NS,
+    POSE_PERIOD_NS,
+    T_odom_base_at,
+    fly,
+    image_bytes,
+    land,
+    put,
+    wait_for,
+)
+
+
+def _images(client: TestClient, flight_id: str) -> list[dict]:
+    response = client.get(f"/api/flights/{flight_id}/images")
+    assert response.status_code == 200
+    return list(response.json()["images"])
+
+
+def test_live_image_is_tagged_stored_and_recorded(client: TestClient, drone: zenoh.Session) -> None:
+    flight_id = fly(client, drone)
+    exposure_ns = BASE_STAMP_NS + 57 * POSE_PERIOD_NS + 7_000_000
+    put(drone, TOPIC_CAMERA, image_bytes(exposure_ns, 3))
+    (image,) = wait_for(lambda: _images(client, flight_id), what="the image in the list")
+    assert image["name"] == "d1-000003.jpg"
+    assert image["sequence"] == 3 and image["source"] == "live"
+    tag = image["tag"]
+    assert tag["quality"] == "interpolated" and tag["gap_s"] == pytest.approx(0.02)
+    assert tag["stamp_ns"] == exposure_ns and tag["frame"] == "odom"
+    expected = se3.compose(T_odom_base_at(exposure_ns), camera.camera_mount())
+    np.testing.assert_allclose(tag["position"], expected[:3, 3], atol=1e-6)
+    full = client.get(image["url"])
+    assert full.status_code == 200 and full.headers["content-type"] == "image/jpeg"
+    thumb = client.get(image["thumbnail_url"])
+    assert thumb.status_code == 200 and len(thumb.content) < len(full.content)
+    land(client)
+    reader = RawLogReader(client.app.state.flights.path_of(flight_id))  # type: ignore[attr-defined]
+    tags = [m for _, _, m in reader.messages([TOPIC_IMAGE_TAG])]
+    assert len(tags) == 1
+    recorded = json.loads(tags[0].data)
+    assert recorded["name"] == "d1-000003.jpg"
+    assert tagging.ImageTag.from_dict(recorded["tag"]).quality == "interpolated"
+    images = [m for _, _, m in reader.messages([TOPIC_CAMERA])]
+    assert len(images) == 1 and images[0].data == full.content
+
+
+def test_image_after_the_last_pose_is_extrapolated_and_far_ones_untagged(
+    client: TestClient, drone: zenoh.Session
+) -> None:
+    flight_id = fly(client, drone, n_poses=50)
+    last_ns = BASE_STAMP_NS + 49 * POSE_PERIOD_NS
+    put(drone, TOPIC_CAMERA, image_bytes(last_ns + 200_000_000, 0))
+    put(drone, TOPIC_CAMERA, image_bytes(last_ns + 3_000_000_000, 1))
+    images = wait_for(lambda: len(_images(client, flight_id)) == 2 and _images(client, flight_id))
+    by_seq = {i["sequence"]: i["tag"] for i in images}
+    assert by_seq[0]["quality"] == "extrapolated"
+    assert by_seq[0]["extrapolated_s"] == pytest.approx(0.2)
+    assert by_seq[1]["quality"] == "untagged"
+    assert by_seq[1]["reason"] == tagging.REASON_NO_POSE
+    assert by_seq[1]["position"] is None
+
+
+def test_a_resent_image_is_stored_once_and_a_malformed_one_is_counted(
+    client: TestClient, drone: zenoh.Session
+) -> None:
+    flight_id = fly(client, drone, n_poses=20)
+    payload = image_bytes(BASE_STAMP_NS + 5 * POSE_PERIOD_NS, 0)
+    put(drone, TOPIC_CAMERA, payload)
+    put(drone, TOPIC_CAMERA, b"\x00\x01\x00\x00garbage")
+    put(drone, TOPIC_CAMERA, payload)
+    service = client.app.state.images  # type: ignore[attr-defined]
+    wait_for(lambda: service.counters["duplicates"] == 1, what="the duplicate")
+    assert service.counters["malformed"] == 1
+    assert len(_images(client, flight_id)) == 1
+    not_jpeg = msgs.encode(
+        msgs.CompressedImage(msgs.Header(frame_id="camera_optical#9"), "jpeg", b"not a jpeg")
+    )
+    put(drone, TOPIC_CAMERA, not_jpeg)
+    wait_for(lambda: service.counters["rejected"] == 1, what="the refused image")
+    assert len(_images(client, flight_id)) == 1

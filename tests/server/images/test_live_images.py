@@ -20,6 +20,7 @@ from tests.server.images.conftest import (
     fly,
     image_bytes,
     land,
+    login_operator,
     put,
     wait_for,
 )
@@ -92,3 +93,30 @@ def test_a_resent_image_is_stored_once_and_a_malformed_one_is_counted(
     put(drone, TOPIC_CAMERA, not_jpeg)
     wait_for(lambda: service.counters["rejected"] == 1, what="the refused image")
     assert len(_images(client, flight_id)) == 1
+
+
+def test_tags_are_recomputed_when_the_recorded_trajectory_is_better(
+    client: TestClient, drone: zenoh.Session
+) -> None:
+    flight_id = fly(client, drone, n_poses=50)
+    exposure_ns = BASE_STAMP_NS + 55 * POSE_PERIOD_NS + 3_000_000  # past the poses so far
+    put(drone, TOPIC_CAMERA, image_bytes(exposure_ns, 0))
+    (image,) = wait_for(lambda: _images(client, flight_id), what="the image")
+    assert image["tag"]["quality"] == "extrapolated"
+    fly(client, drone, n_poses=150)  # the rest of the flight arrives
+    land(client)
+    login_operator(client)
+    response = client.post(f"/api/flights/{flight_id}/images/retag")
+    assert response.status_code == 200
+    (change,) = response.json()["changed"]
+    assert change["name"] == image["name"]
+    assert (change["previous_quality"], change["quality"]) == ("extrapolated", "interpolated")
+    (after,) = _images(client, flight_id)
+    assert after["tag"]["quality"] == "interpolated"
+    assert after["retags"] == [
+        {k: change[k] for k in ("previous_quality", "quality", "moved_m", "turned_deg")}
+    ]
+    expected = se3.compose(T_odom_base_at(exposure_ns), camera.camera_mount())
+    np.testing.assert_allclose(after["tag"]["position"], expected[:3, 3], atol=1e-6)
+    again = client.post(f"/api/flights/{flight_id}/images/retag").json()
+    assert again["changed"] == []

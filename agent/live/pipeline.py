@@ -42,6 +42,9 @@ RO_KEEP_S = 10.0
 """RO history kept by the worker before the oldest unprocessed sweep."""
 MAX_PENDING_SWEEPS = 3
 """Sweeps waiting for RO beyond this are dropped (RO stopped)."""
+PREVIEW_MIN_SCANS = 30
+"""A sweep kept for the calibration preview is a whole half turn (~40 scans), not a first
+partial one."""
 _POLL_S = 0.2
 
 
@@ -249,8 +252,9 @@ class LivePipeline:
         for scan in scans:
             new.extend(assembler.add_scan(scan))
         new.extend(assembler.poll())
-        if new:  # registered just now, with the encoder's current zero angle
-            last = new[-1]
+        complete = [w for w in new if w.scan_count >= PREVIEW_MIN_SCANS]
+        if complete:  # registered just now, with the encoder's current zero angle
+            last = complete[-1]
             self.latest_sweep = SweepSnapshot(
                 last.t0_ns,
                 last.ranges_m,

@@ -4,6 +4,7 @@ keeps the value."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import threading
@@ -125,6 +126,7 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
                                                              timeout=AGENT_TIMEOUT_MS)  # fmt: skip
         expect(page.locator("#cal-points")).not_to_have_text("0", timeout=AGENT_TIMEOUT_MS)
         # With the true zero angle the wall in front is square to the nose.
+        expect(page.locator("#cal-wall-yaw")).to_have_text(re.compile(r"^-?\d"))
         yaw = page.locator("#cal-wall-yaw").inner_text()
         assert abs(float(yaw.rstrip("°"))) < 0.5, yaw
         before = page.eval_on_selector("#cal-top-view", "c => c.toDataURL()")

@@ -98,7 +98,7 @@ function wallYaw(p, laserZ) {
   return yaw;
 }
 
-function drawView(canvas, clouds, axes) {
+function drawView(canvas, clouds, axes, keep) {
   const ctx = canvas.getContext("2d");
   const w = canvas.width, h = canvas.height;
   ctx.fillStyle = "#0c0d0f";
@@ -109,15 +109,14 @@ function drawView(canvas, clouds, axes) {
   ctx.strokeStyle = "#333";
   ctx.beginPath(); ctx.moveTo(0, cy); ctx.lineTo(w, cy); ctx.moveTo(cx, 0); ctx.lineTo(cx, h);
   ctx.stroke();
-  const frontOnly = $("cal-front-only").checked;
-  for (const { points, colour } of clouds) {
+  for (const { points, colour, size } of clouds) {
     ctx.fillStyle = colour;
     for (let i = 0; i < points.length; i += 3) {
       const x = points[i], y = points[i + 1], z = points[i + 2];
-      if (frontOnly && !(x > FRONT_MIN_M && Math.abs(Math.atan2(y, x)) < FRONT_HALF_ANGLE)) continue;
+      if (!keep(x, y, z)) continue;
       const [u, v] = axes(x, y, z);
       const sx = cx + u * scale, sy = cy - v * scale;
-      if (sx >= 0 && sx < w && sy >= 0 && sy < h) ctx.fillRect(sx, sy, 1.5, 1.5);
+      if (sx >= 0 && sx < w && sy >= 0 && sy < h) ctx.fillRect(sx, sy, size, size);
     }
   }
 }
@@ -130,14 +129,20 @@ function draw() {
   const force = project(preview, inForce);
   const cand = project(preview, state.candidate);
   const clouds = [
-    { points: force, colour: css.getPropertyValue("--force").trim() || "#7f8c9a" },
-    { points: cand, colour: css.getPropertyValue("--cand").trim() || "#ff9f1a" },
+    { points: force, colour: css.getPropertyValue("--force").trim() || "#7f8c9a", size: 2.5 },
+    { points: cand, colour: css.getPropertyValue("--cand").trim() || "#ff9f1a", size: 1.5 },
   ];
-  drawView($("cal-top-view"), clouds, (x, y) => [-y, x]);
-  drawView($("cal-side-view"), clouds, (x, _y, z) => [x, z]);
+  const laserZ = preview.T_base_mount[2][3];
+  const frontOnly = $("cal-front-only").checked;
+  const slice = $("cal-slice").checked;
+  const keep = (x, y, z) =>
+    (!frontOnly || (x > FRONT_MIN_M && Math.abs(Math.atan2(y, x)) < FRONT_HALF_ANGLE)) &&
+    (!slice || Math.abs(z - laserZ) < WALL_BAND_M);
+  drawView($("cal-top-view"), clouds, (x, y) => [-y, x], keep);
+  drawView($("cal-side-view"), clouds, (x, _y, z) => [x, z], (x, y, z) => keep(x, y, laserZ));
   $("cal-points").textContent = String(cand.length / 3);
   $("cal-sweep-time").textContent = new Date(preview.t0_ns / 1e6).toLocaleTimeString();
-  const yaw = wallYaw(cand, preview.T_base_mount[2][3]);
+  const yaw = wallYaw(cand, laserZ);
   $("cal-wall-yaw").textContent = yaw === null ? "no wall in front" : fmtDeg(yaw, 3);
 }
 
@@ -317,6 +322,7 @@ function wire() {
   $("cal-drone").addEventListener("change", (ev) => { state.picked = ev.target.value; loadDrones(); });
   $("cal-extent").addEventListener("change", draw);
   $("cal-front-only").addEventListener("change", draw);
+  $("cal-slice").addEventListener("change", draw);
   $("cal-login").addEventListener("submit", login);
 }
 

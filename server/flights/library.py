@@ -18,9 +18,8 @@ from server.flights.ids import ONBOARD_SUFFIX
 from server.flights.pull import OnboardPuller, SessionGetter
 from server.flights.recorder import MetadataQuery, Recorder
 from server.flights.repair import repair_folder
-from server.flights.stats import FlightInfo
+from server.flights.stats import FlightInfo, pose_rows
 from shared import msgs, se3
-from shared.topics import TOPIC_TAM_POSE
 
 log = logging.getLogger(__name__)
 
@@ -123,10 +122,7 @@ class FlightLibrary:
         """``(stamps_ns (N,), T_odom_base (N, 4, 4))`` of /tam/pose (header stamps, in order)."""
         path = self.path_of(flight_id)
         try:
-            reader = RawLogReader(path)
-            if TOPIC_TAM_POSE not in reader.topics():
-                return np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4))
-            rows = [_pose_row(m) for _, _, m in reader.messages([TOPIC_TAM_POSE])]
+            rows = pose_rows(RawLogReader(path))
         except RawLogError as exc:
             raise FlightError(f"flight {flight_id} cannot be read: {exc}") from None
         table = np.asarray(rows, dtype=np.float64).reshape(-1, 8)
@@ -183,8 +179,3 @@ class FlightLibrary:
         if path.is_symlink() or not path.is_file():
             raise FlightNotFound(f"flight {flight_id} has no onboard log here")
         return path
-
-
-def _pose_row(msg: Any) -> tuple[int, float, float, float, float, float, float, float]:
-    p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    return (msg.header.stamp.to_ns(), p.x, p.y, p.z, q.x, q.y, q.z, q.w)

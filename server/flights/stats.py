@@ -13,9 +13,10 @@ import numpy as np
 from pydantic import BaseModel
 
 from agent.rawlog import RawLogError, RawLogReader
+from server.flights.odometry_cdr import PoseRow, odometry_pose
 from shared import msgs
 from shared.timeutil import NS_PER_S
-from shared.topics import TOPIC_TAM_POSE, TOPIC_TYPES
+from shared.topics import TOPIC_TAM_POSE
 
 log = logging.getLogger(__name__)
 
@@ -58,10 +59,9 @@ class RunningStats:
         if topic != TOPIC_TAM_POSE:
             return
         try:
-            p = msgs.decode(TOPIC_TYPES[TOPIC_TAM_POSE], payload).pose.pose.position
+            xyz = odometry_pose(payload)[1:4]
         except (msgs.MessageError, ValueError):
             return
-        xyz = (float(p.x), float(p.y), float(p.z))
         if not all(np.isfinite(xyz)):
             return
         if self._last_xyz is not None:
@@ -81,14 +81,23 @@ def path_length_m(positions_xyz: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
 
 
-def pose_positions(reader: RawLogReader) -> np.ndarray:
-    """``(N, 3)`` positions of every /tam/pose message of ``reader`` in log-time order."""
+def pose_rows(reader: RawLogReader) -> list[PoseRow]:
+    """Stamp and pose of every readable /tam/pose message of ``reader``, in file order (which
+    is receive order for a recorded flight; 3x faster than sorting by log time)."""
     if TOPIC_TAM_POSE not in reader.topics():
-        return np.zeros((0, 3))
-    rows = [
-        (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
-        for _, _, m in reader.messages([TOPIC_TAM_POSE])
-    ]
+        return []
+    rows = []
+    for message in reader.raw_messages([TOPIC_TAM_POSE], log_time_order=False):
+        try:
+            rows.append(odometry_pose(message.data))
+        except (msgs.MessageError, ValueError):
+            continue
+    return rows
+
+
+def pose_positions(reader: RawLogReader) -> np.ndarray:
+    """``(N, 3)`` positions of every readable /tam/pose message of ``reader``."""
+    rows = [row[1:4] for row in pose_rows(reader)]
     return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
 
 

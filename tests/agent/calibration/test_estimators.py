@@ -1,0 +1,81 @@
+"""Zero-angle estimators against the simulator's truth, and their refusals."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from agent.calibration import Unobservable, estimate_zero_angle, wrap_angle
+from agent.calibration.buffer import RawRing
+from agent.offline.log_data import load_raw_log
+from agent.sim.runner import event_message, scenario_by_name, with_zero_angle
+from agent.sim.simulator import HangarSimulator
+from shared import conversions as conv
+from shared.topics import TOPIC_TF_STATIC
+from tests.agent.calibration.conftest import ORBIT_TRUE_RAD, RECORDED_RAD, STATIC_TRUE_RAD
+
+TARGET_RAD = math.radians(0.1)
+
+
+def test_wall_lands_within_a_tenth_of_a_degree(static_log: Path) -> None:
+    data = load_raw_log(static_log)
+    assert data.zero_angle_rad == RECORDED_RAD  # starts 5° off
+    est = estimate_zero_angle(data, "wall")
+    assert est.method == "wall"
+    assert abs(est.zero_angle_rad - STATIC_TRUE_RAD) < TARGET_RAD
+    assert 0 < est.sigma_rad < TARGET_RAD
+    assert est.samples >= 10
+    assert data.scans[0].stamp_ns <= est.span_start_ns < est.span_end_ns
+
+
+def test_auto_on_a_flight_picks_motion_and_lands_near_truth(orbit_log: Path) -> None:
+    """30 s of orbit from a 14.5° wrong start: within 0.5° (the 0.1° target needs the
+    3-minute flights of bench/calibration.py, where the FC's velocity bias averages out)."""
+    est = estimate_zero_angle(load_raw_log(orbit_log), "auto")
+    assert est.method == "motion"
+    assert abs(est.zero_angle_rad - ORBIT_TRUE_RAD) < math.radians(0.5)
+    assert abs(est.zero_angle_rad - ORBIT_TRUE_RAD) < 4 * est.sigma_rad
+    assert est.sigma_rad < math.radians(0.5)
+
+
+def test_auto_standing_still_picks_wall(static_log: Path) -> None:
+    assert estimate_zero_angle(load_raw_log(static_log), "auto").method == "wall"
+
+
+def test_motion_refuses_a_hover(static_log: Path) -> None:
+    with pytest.raises(Unobservable, match="hovering"):
+        estimate_zero_angle(load_raw_log(static_log), "motion")
+
+
+def test_wall_refuses_a_flight(orbit_log: Path) -> None:
+    with pytest.raises(Unobservable, match="standing still"):
+        estimate_zero_angle(load_raw_log(orbit_log), "wall")
+
+
+def test_live_ring_gives_the_same_answer_as_the_file() -> None:
+    """The agent's ring of raw messages feeds the estimators like a recorded log."""
+    scenario = with_zero_angle(scenario_by_name("static"), STATIC_TRUE_RAD)
+    sim = HangarSimulator(scenario, seed=5)
+    ring = RawRing(keep_s=8.0)
+    ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
+    for event in sim.events(10.0):
+        ring.add(*event_message(event))
+    data = ring.data(6.0, RECORDED_RAD)
+    assert 5.5 < data.duration_s <= 6.0
+    est = estimate_zero_angle(data, "wall")
+    assert abs(est.zero_angle_rad - STATIC_TRUE_RAD) < TARGET_RAD
+
+
+@given(st.floats(-1e4, 1e4, allow_nan=False))
+def test_wrap_angle_is_in_half_open_range_and_equivalent(angle: float) -> None:
+    w = wrap_angle(angle)
+    assert -math.pi < w <= math.pi
+    assert math.isclose(math.cos(w), math.cos(angle), abs_tol=1e-9)
+    assert math.isclose(math.sin(w), math.sin(angle), abs_tol=1e-9)
+    assert wrap_angle(-math.pi) == math.pi
+    assert np.isfinite(w)

@@ -11,9 +11,10 @@ Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
 - ``calibration/estimate``: payload ``{"method", "seconds"}`` starts an estimate over the last N s
   of raw data in a background thread; no payload → the job's state and result.
 
-Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value) or
-``conflict:`` (stale expected value, an estimate already running), so the server can map them to
-HTTP 422 / 409. The value in force changes only after the new one is persisted, in one step.
+Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value),
+``conflict:`` (stale expected value, an estimate already running) or ``unavailable:`` (no sweep
+yet), so the server can map them to HTTP 422 / 409 / 503. The value in force changes only
+after the new one is persisted, in one step.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ PREVIEW_BEAM_STRIDE = 3
 MIN_ESTIMATE_S = 5.0
 INVALID = "invalid: "
 CONFLICT = "conflict: "
+UNAVAILABLE = "unavailable: "
 STALE_TOLERANCE_RAD = 1e-9
 
 
@@ -254,7 +256,7 @@ class AgentCalibration:
         del payload
         sweep = self._pipeline.latest_sweep if self._pipeline is not None else None
         if sweep is None:
-            raise CommandError("no sweep yet: is the laser spinning?")
+            raise CommandError(f"{UNAVAILABLE}no sweep yet: is the laser spinning?")
         return json.dumps(preview_json(sweep, self.zero_angle_rad)).encode("utf-8")
 
     # -- cmd/calibration/estimate ------------------------------------------------------------

@@ -39,3 +39,5 @@ class AgentRefused(CalibrationServerError):
             self.status_code = 422
         elif message.startswith("conflict: "):
             self.status_code = 409
+        elif message.startswith("unavailable: "):
+            self.status_code = 503

@@ -16,7 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from agent.live.calibration import AgentCalibration
-from agent.live.pipeline import LivePipeline, PoseEstimate
+from agent.live.pipeline import LivePipeline, PoseEstimate, SweepSnapshot
 from agent.live.publisher import ZenohPublisher
 from agent.odometry.config import TamConfig
 from server.app import create_app
@@ -195,3 +195,61 @@ def test_viewer_cannot_put(tmp_path: Path, endpoint: str) -> None:
         r = anonymous.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.1})
         assert r.status_code in (401, 403, 404)
         assert math.isfinite(START_ZERO_RAD)
+
+
+def test_preview_is_the_agents_last_sweep(client: TestClient, drone: Drone) -> None:
+    r = client.get(f"/api/drones/{DRONE}/calibration/preview")
+    assert r.status_code == 503 and "no sweep yet" in r.json()["detail"]
+    scans, beams = 40, 1081
+    theta = np.linspace(0.0, np.pi, scans * beams).reshape(scans, beams) + START_ZERO_RAD
+    ranges = np.full((scans, beams), 4.0)
+    ranges[0, :10] = np.nan
+    T = np.eye(4)
+    T[0, 3] = 0.1
+    drone.pipeline.latest_sweep = SweepSnapshot(123, ranges, theta, START_ZERO_RAD, T)
+    r = client.get(f"/api/drones/{DRONE}/calibration/preview")
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["scans"] == scans and body["beams"] == len(body["alpha_rad"]) == 361
+    assert len(body["ranges_m"]) == len(body["encoder_rad"]) == scans * 361
+    assert body["ranges_m"][0] == 0.0 and body["ranges_m"][4] == 4.0  # 0 = no return
+    assert body["encoder_rad"][-1] == pytest.approx(theta[-1, -1] - START_ZERO_RAD, abs=1e-6)
+    assert body["T_base_mount"][0][3] == 0.1
+    assert body["speed_m_s"] == 0.0
+
+
+def test_estimate_routes_validate_and_report_failures(client: TestClient, drone: Drone) -> None:
+    path = f"/api/drones/{DRONE}/calibration/estimate"
+    assert client.post(path, json={"method": "guess"}).status_code == 422
+    assert client.post(path, json={"seconds": "ten"}).status_code == 422
+    assert client.post(path, json={"seconds": 1}).status_code == 422  # below 5 s
+    r = client.post(path, json={"method": "wall", "seconds": 10})
+    assert r.status_code == 200 and r.json()["state"] == "running"
+    job = wait_for(lambda: (j := client.get(path).json())["state"] != "running" and j, 10.0)
+    assert job["state"] == "failed"
+    assert "tf_static" in job["error"]  # this drone sent no sensor data at all
+
+
+def test_a_change_lands_in_the_flight_log(tmp_path: Path, endpoint: str) -> None:
+    from agent.rawlog import RawLogReader
+    from server.flights import flights_extension
+
+    app = create_app(make_settings(tmp_path, endpoint),
+                     extensions=[flights_extension, calibration_extension])  # fmt: skip
+    with TestClient(app) as c:
+        assert c.post("/api/login", json={"password": OPERATOR_PASSWORD}).status_code == 200
+        d = start_drone(endpoint, tmp_path / "d1.calibration.json")
+        try:
+            wait_for(lambda: _online(c), 10.0, "drone online")
+            d.publish_pose(time.time(), 0.0)
+            flight = wait_for(lambda: app.state.flights.active_flight(DRONE), 10.0, "a flight")
+            r = c.put(f"/api/drones/{DRONE}/calibration", json={"zero_angle_rad": 0.07})
+            assert r.status_code == 200, r.text
+        finally:
+            d.publisher.close()
+        path = app.state.flights.path_of(flight)
+    meta = RawLogReader(path).metadata()
+    change = meta["calibration_change"]
+    assert float(change["zero_angle_rad"]) == 0.07
+    assert float(change["old_zero_angle_rad"]) == START_ZERO_RAD
+    assert change["by"].startswith("operator")

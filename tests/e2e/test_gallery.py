@@ -1,0 +1,144 @@
+"""The gallery in a real browser: live images appear with their tags, frusta are drawn in the 3D
+scene, the inspection zip downloads with every image in poses.csv, replay mode follows tam:mode.
+
+gallery.js is added to the page here (index.html gets its <script> tag from the lead).
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+import time
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import uvicorn
+from playwright.sync_api import Page, expect, sync_playwright
+
+from server import inspection
+from server.app import create_app
+from server.flights import flights_extension
+from server.images import images_extension
+from server.settings import ServerSettings
+from server.viz import viz_extension
+from shared import camera, msgs
+from shared.keys import topic_key
+from shared.topics import TOPIC_CAMERA
+from tests.e2e.conftest import DRONE_ID, START_TIMEOUT_S, FakeDrone, LiveServer, free_port
+from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+from tests.server.images.conftest import jpeg_bytes
+
+UI_TIMEOUT_MS = 30_000
+"""Generous: the machine running the suite may be loaded."""
+EXPOSURE_AGO_NS = 300_000_000
+"""Images are stamped 0.3 s in the past: between poses the server already has."""
+N_IMAGES = 3
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[LiveServer]:
+    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    settings = ServerSettings(
+        dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0, min_free_mb=0
+    )
+    app = create_app(settings, extensions=[flights_extension, viz_extension, images_extension])
+    port = free_port()
+    uv = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    )
+    thread = threading.Thread(target=uv.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not uv.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("server did not start")
+        time.sleep(0.05)
+    try:
+        yield LiveServer(app, f"http://127.0.0.1:{port}", zenoh_endpoint)
+    finally:
+        uv.should_exit = True
+        thread.join(timeout=15.0)
+
+
+@pytest.fixture
+def drone(server: LiveServer) -> Iterator[FakeDrone]:
+    d = FakeDrone(server.zenoh_endpoint).start()
+    try:
+        yield d
+    finally:
+        d.close()
+
+
+@pytest.fixture
+def page() -> Iterator[Page]:
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} absent")
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport=VIEWPORT, accept_downloads=True)
+        finally:
+            browser.close()
+
+
+def _send_image(drone: FakeDrone, sequence: int) -> None:
+    stamp_ns = time.time_ns() - EXPOSURE_AGO_NS
+    header = msgs.Header(msgs.Time.from_ns(stamp_ns), camera.camera_frame_id(sequence))
+    jpeg = jpeg_bytes(colour=(60 * sequence % 255, 140, 200))
+    drone.session.put(
+        topic_key(DRONE_ID, TOPIC_CAMERA), msgs.encode(msgs.CompressedImage(header, "jpeg", jpeg))
+    )
+
+
+def test_gallery_frusta_and_zip_during_a_live_flight(
+    page: Page, server: LiveServer, drone: FakeDrone, tmp_path: Path
+) -> None:
+    page.goto(server.base_url + "/")
+    page.add_script_tag(url="/static/gallery.js")
+    gallery = page.locator("#gallery")
+    expect(gallery).to_be_visible(timeout=UI_TIMEOUT_MS)
+    expect(gallery.locator(".gallery-flight")).to_contain_text("live", timeout=UI_TIMEOUT_MS)
+    for sequence in range(N_IMAGES):
+        _send_image(drone, sequence)
+        time.sleep(0.3)  # publishing pace, not synchronisation
+    items = gallery.locator(".gallery-item")
+    try:
+        expect(items).to_have_count(N_IMAGES, timeout=UI_TIMEOUT_MS)
+    except AssertionError as exc:
+        counters = dict(server.app.state.images.counters)
+        raise AssertionError(f"{exc}\nimage counters: {counters}") from None
+    for i in range(N_IMAGES):
+        item = items.nth(i)
+        expect(item.locator(".gallery-badge")).to_contain_text("interpolated")
+        expect(item.locator(".gallery-position")).to_contain_text("x ")
+        assert item.locator("img").evaluate("img => img.complete && img.naturalWidth > 0")
+    frusta = server.app.state.image_frusta
+    assert len(frusta.names) == N_IMAGES
+
+    items.nth(1).click()
+    expect(items.nth(1)).to_have_class("gallery-item selected")
+
+    with page.expect_download(timeout=UI_TIMEOUT_MS) as info:
+        gallery.locator(".gallery-zip").click()
+    path = tmp_path / "inspection.zip"
+    info.value.save_as(path)
+    with zipfile.ZipFile(io.BytesIO(path.read_bytes())) as archive:
+        rows = inspection.read_poses_csv(archive.read("poses.csv").decode())
+        names = [page_item.get_attribute("data-name") for page_item in items.all()]
+        assert sorted(r.name for r in rows) == sorted(names)
+        for row in rows:
+            assert row.quality == "interpolated"
+            assert archive.read(f"images/{row.name}")[:3] == b"\xff\xd8\xff"
+
+    flight_id = server.app.state.flights.active_flight(DRONE_ID)
+    first_t = rows[0].stamp_ns / 1e9 if rows[0].stamp_ns else 0.0
+    page.evaluate(
+        """([flight, t]) => window.dispatchEvent(new CustomEvent("tam:mode",
+             {detail: {mode: "replay", flight, t}}))""",
+        [flight_id, first_t + 0.01],
+    )
+    expect(gallery.locator(".gallery-flight")).to_contain_text("replay", timeout=UI_TIMEOUT_MS)
+    expect(items).to_have_count(N_IMAGES, timeout=UI_TIMEOUT_MS)
+    expect(gallery.locator(".gallery-item.selected")).to_have_count(1)

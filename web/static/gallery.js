@@ -1,0 +1,214 @@
+// TAM operator UI: the inspection-image gallery beside the 3D view. Plain JS, no build step.
+// Mounts into #gallery (an <aside id="gallery"> is created before #panel if the page has none)
+// and follows window "tam:mode" events {mode, flight, t}: live shows the newest recording
+// flight's images (polled), replay shows the replayed flight's and marks the image last taken
+// at or before the replay time. Each item: thumbnail, exposure time, camera position (odom) and
+// a quality badge. Clicking an item selects it ("open" shows the full image) (and dispatches "tam:image-select" {flight, name}).
+"use strict";
+
+(() => {
+  const LIVE_POLL_MS = 2000;
+  const FLIGHTS_POLL_MS = 3000;
+  const state = { mode: "live", flight: null, t: null, images: [], selected: null, names: "" };
+  let root = null;
+
+  function mount() {
+    if (!document.querySelector('link[href="/static/gallery.css"]')) {
+      const link = document.createElement("link");
+      link.rel = "stylesheet";
+      link.href = "/static/gallery.css";
+      document.head.appendChild(link);
+    }
+    root = document.getElementById("gallery");
+    if (!root) {
+      root = document.createElement("aside");
+      root.id = "gallery";
+      const panel = document.getElementById("panel");
+      if (panel && panel.parentNode) panel.parentNode.insertBefore(root, panel);
+      else document.body.appendChild(root);
+    }
+    root.setAttribute("aria-label", "inspection images");
+    root.innerHTML = `
+      <header class="gallery-head">
+        <h2>Images <span class="gallery-count muted"></span></h2>
+        <a class="gallery-zip hidden" download>inspection.zip</a>
+      </header>
+      <p class="gallery-flight muted mono"></p>
+      <p class="gallery-empty muted">No image yet.</p>
+      <ol class="gallery-list"></ol>`;
+    root.querySelector(".gallery-list").addEventListener("click", (ev) => {
+      const item = ev.target.closest(".gallery-item");
+      if (item) select(item.dataset.name, true);
+    });
+  }
+
+  function fmtTime(t) {
+    if (typeof t !== "number") return "time unknown";
+    const d = new Date(t * 1000);
+    const pad = (n, w = 2) => String(n).padStart(w, "0");
+    return `${pad(d.getHours())}:${pad(d.getMinutes())}:${pad(d.getSeconds())}.${pad(d.getMilliseconds(), 3).slice(0, 1)}`;
+  }
+
+  function fmtPosition(p) {
+    if (!Array.isArray(p)) return "no pose";
+    return p.map((v, i) => `${"xyz"[i]} ${v.toFixed(2)}`).join("  ");
+  }
+
+  function badge(tag) {
+    const q = tag.quality;
+    let detail = "";
+    if (q === "interpolated" && typeof tag.gap_s === "number") detail = ` ±${(tag.gap_s * 1000).toFixed(0)} ms`;
+    if (q === "extrapolated" && typeof tag.extrapolated_s === "number") detail = ` +${tag.extrapolated_s.toFixed(2)} s`;
+    const span = document.createElement("span");
+    span.className = `gallery-badge badge-${q}`;
+    span.textContent = q + detail;
+    if (tag.reason) span.title = tag.reason;
+    return span;
+  }
+
+  function render() {
+    const list = root.querySelector(".gallery-list");
+    const names = state.images.map((i) => `${i.name}:${i.tag.quality}:${i.retags.length}`).join("|");
+    if (names !== state.names) {
+      state.names = names;
+      list.textContent = "";
+      for (const image of state.images) {
+        const li = document.createElement("li");
+        li.className = "gallery-item";
+        li.dataset.name = image.name;
+        li.dataset.quality = image.tag.quality;
+        const img = document.createElement("img");
+        img.src = image.thumbnail_url;
+        img.alt = image.name;
+        img.loading = "lazy";
+        const link = document.createElement("a");
+        link.className = "gallery-open";
+        link.href = image.url;
+        link.target = "_blank";
+        link.rel = "noopener";
+        link.textContent = "open";
+        link.addEventListener("click", (ev) => ev.stopPropagation());
+        const caption = document.createElement("div");
+        caption.className = "gallery-caption";
+        const time = document.createElement("span");
+        time.className = "gallery-time mono";
+        time.textContent = fmtTime(image.tag.t);
+        const pos = document.createElement("span");
+        pos.className = "gallery-position mono";
+        pos.textContent = fmtPosition(image.tag.position);
+        caption.append(time, badge(image.tag), link, pos);
+        if (image.tag.reason) {
+          const why = document.createElement("span");
+          why.className = "gallery-reason muted";
+          why.textContent = image.tag.reason;
+          caption.appendChild(why);
+        }
+        li.append(img, caption);
+        list.appendChild(li);
+      }
+    }
+    root.querySelector(".gallery-count").textContent = state.images.length ? `(${state.images.length})` : "";
+    root.querySelector(".gallery-empty").classList.toggle("hidden", state.images.length > 0);
+    root.querySelector(".gallery-flight").textContent = state.flight
+      ? `${state.mode === "replay" ? "replay" : "live"} · ${state.flight}`
+      : "no flight";
+    const zip = root.querySelector(".gallery-zip");
+    zip.classList.toggle("hidden", !state.flight);
+    if (state.flight) zip.href = `/api/flights/${encodeURIComponent(state.flight)}/inspection.zip`;
+    if (state.mode === "replay" && typeof state.t === "number") {
+      const taken = state.images.filter((i) => typeof i.tag.t === "number" && i.tag.t <= state.t);
+      if (taken.length) select(taken[taken.length - 1].name, false);
+    }
+    markSelected();
+  }
+
+  function markSelected() {
+    for (const li of root.querySelectorAll(".gallery-item")) {
+      li.classList.toggle("selected", li.dataset.name === state.selected);
+    }
+  }
+
+  function select(name, byUser) {
+    if (state.selected === name) return;
+    state.selected = name;
+    markSelected();
+    if (byUser) {
+      window.dispatchEvent(new CustomEvent("tam:image-select", { detail: { flight: state.flight, name } }));
+      const li = root.querySelector(`.gallery-item[data-name="${CSS.escape(name)}"]`);
+      if (li) li.scrollIntoView({ block: "nearest" });
+    }
+  }
+
+  async function loadImages() {
+    if (!state.flight) {
+      state.images = [];
+      render();
+      return;
+    }
+    const flight = state.flight;
+    try {
+      const r = await fetch(`/api/flights/${encodeURIComponent(flight)}/images`, { credentials: "same-origin" });
+      if (!r.ok || flight !== state.flight) return;
+      const body = await r.json();
+      state.images = body.images || [];
+      render();
+    } catch (_err) {
+      // the server is away: the banner says so; keep what is shown
+    }
+  }
+
+  async function liveFlight() {
+    try {
+      const r = await fetch("/api/flights", { credentials: "same-origin" });
+      if (!r.ok) return null;
+      const flights = await r.json();
+      const recording = flights.find((f) => f.state === "recording");
+      return recording ? recording.id : flights.length ? flights[0].id : null;
+    } catch (_err) {
+      return null;
+    }
+  }
+
+  async function followLive() {
+    if (state.mode !== "live") return;
+    const flight = await liveFlight();
+    if (state.mode !== "live") return;
+    if (flight !== state.flight) {
+      state.flight = flight;
+      state.names = "";
+    }
+    await loadImages();
+  }
+
+  window.addEventListener("tam:mode", (ev) => {
+    const d = ev.detail || {};
+    const mode = d.mode === "replay" ? "replay" : "live";
+    const flight = mode === "replay" ? d.flight || null : state.mode === "live" ? state.flight : null;
+    const changed = mode !== state.mode || flight !== state.flight;
+    state.mode = mode;
+    state.t = typeof d.t === "number" ? d.t : null;
+    if (changed) {
+      state.flight = flight;
+      state.images = [];
+      state.names = "";
+      state.selected = null;
+      if (mode === "live") followLive();
+      else loadImages();
+    } else {
+      render();
+    }
+  });
+
+  function start() {
+    mount();
+    render();
+    followLive();
+    setInterval(() => {
+      if (state.mode === "live") loadImages();
+    }, LIVE_POLL_MS);
+    setInterval(followLive, FLIGHTS_POLL_MS);
+  }
+
+  if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", start);
+  else start();
+})();

@@ -5,8 +5,10 @@ odometry + mapping, default configuration), keeps its corrected poses at 50 Hz �
 stream the live agent sends — and tags an exposure every ``--every`` seconds (at a random phase
 between poses) with :func:`shared.tagging.tag_image` and the default camera mount. Each tag's
 camera pose is compared with the simulator's exact camera pose at the exposure (no alignment:
-the error an operator gets). Two more rows split the budget: the same exposures tagged against
-the ground-truth poses at 50 Hz (interpolation error alone), and against RO at 50 Hz.
+the error an operator gets). More rows split the budget: the TAM poses aligned onto the truth at
+the first pose (origin) and by least squares (SE(3), evo's ``-a``), which removes the flight
+controller's initial attitude error the odometry inherits; the same exposures tagged against the
+ground-truth poses at 50 Hz (interpolation error alone); and against RO at 50 Hz.
 
 Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 3] [--out bench/results/tagging.md]``
 """
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agent.evaluation.alignment import align_origin, align_se3
 from agent.odometry.config import TamConfig
 from agent.offline.log_data import load_raw_log
 from agent.offline.process import process_log
@@ -35,6 +38,7 @@ POSE_DECIMATION = 2
 """RO-rate (100 Hz) corrected poses → the 50 Hz /tam/pose stream."""
 WARM_UP_S = 5.0
 """Exposures start this long after the log start (the first sweeps)."""
+ROWS_PER_SEED = 5
 TARGET_POSITION_M = 0.03
 TARGET_ORIENTATION_DEG = 0.3
 
@@ -102,6 +106,8 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_tam = result.trajectory.T[::POSE_DECIMATION]
     return [
         _row("TAM /tam/pose 50 Hz", seed, tag_all(stamps, T_tam), truth),
+        _row("  same, origin-aligned", seed, tag_all(stamps, align_origin(T_gt, T_tam)), truth),
+        _row("  same, SE(3)-aligned", seed, tag_all(stamps, align_se3(T_gt, T_tam)), truth),
         _row("ground truth 50 Hz (interpolation only)", seed, tag_all(gt_stamps, T_gt), truth),
         _row("RO 50 Hz", seed, tag_all(ro_stamps, ro_T), truth),
     ]  # fmt: skip
@@ -117,7 +123,7 @@ def _table(rows: list[Row]) -> list[str]:
         lines.append(
             f"| {r.source} | {r.seed} | {r.n} | {r.interpolated} | {r.pos_rmse_m:.4f} | "
             f"{r.pos_p95_m:.4f} | {r.pos_max_m:.4f} | {r.rot_rmse_deg:.4f} | {r.rot_p95_deg:.4f} "
-            f"| {r.rot_max_deg:.4f} |"
+            f"| {r.rot_max_deg:.5f} |"
         )
     return lines
 
@@ -133,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
             rows.extend(run_seed(seed, args.duration, args.every, Path(tmp)))
-            print("\n".join(_table(rows[-3:])[2:]), flush=True)
+            print("\n".join(_table(rows[-ROWS_PER_SEED:])[2:]), flush=True)
     tam = [r for r in rows if r.source.startswith("TAM")]
     worst_pos = max(r.pos_max_m for r in tam)
     worst_rot = max(r.rot_max_deg for r in tam)
@@ -142,6 +148,17 @@ def main(argv: list[str] | None = None) -> int:
         f"Target (issue #8): interpolated tags within {TARGET_POSITION_M} m and "
         f"{TARGET_ORIENTATION_DEG}° of the truth. Worst TAM tag over all seeds: {worst_pos:.4f} m, "
         f"{worst_rot:.4f}° — " + ("met." if met else "NOT met.")
+    )
+    aligned = [r for r in rows if "SE(3)" in r.source]
+    interp = [r for r in rows if r.source.startswith("ground truth")]
+    verdict += (
+        f" After SE(3) alignment (the odometry's frame error removed): position RMSE "
+        f"{max(r.pos_rmse_m for r in aligned):.4f} m, "
+        f"max {max(r.pos_max_m for r in aligned):.4f} m;"
+        f" orientation max {max(r.rot_max_deg for r in aligned):.4f}° (worst seed). Interpolation"
+        f" alone: max {max(r.pos_max_m for r in interp) * 1000:.3f} mm, "
+        f"{max(r.rot_max_deg for r in interp):.5f}°: the error is the odometry's, "
+        "not the tagging's."
     )
     text = "\n".join(
         [

@@ -128,6 +128,30 @@ def _table(rows: list[Row]) -> list[str]:
     return lines
 
 
+RENDER_REPEATS = 5
+
+
+def render_timing() -> str:
+    """Median wall time of one 640×480 sim capture (ray casting + shading, then JPEG)."""
+    from agent.camera.sources import SimCamera, encode_jpeg
+
+    sim = HangarSimulator(SCENARIOS["orbit"], 0)
+    cam = SimCamera(sim)
+    render_s, jpeg_s = [], []
+    for i in range(RENDER_REPEATS):
+        stamp = sim.start_ns + (10 + 7 * i) * NS_PER_S
+        t0 = time.perf_counter()
+        rgb = cam.renderer.render(cam.T_odom_camera_true(stamp), sim.to_s(stamp))
+        t1 = time.perf_counter()
+        encode_jpeg(rgb, stamp)
+        render_s.append(t1 - t0)
+        jpeg_s.append(time.perf_counter() - t1)
+    return (
+        f"Sim camera, 640×480: ray casting + shading {np.median(render_s) * 1000:.0f} ms, "
+        f"JPEG {np.median(jpeg_s) * 1000:.0f} ms (median of {RENDER_REPEATS}, this machine)."
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=120.0)
@@ -160,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{max(r.rot_max_deg for r in interp):.5f}°: the error is the odometry's, "
         "not the tagging's."
     )
+    timing = render_timing()
     text = "\n".join(
         [
             f"# Tagging accuracy: orbit, {args.duration:.0f} s, seeds "
@@ -172,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             *_table(rows),
             "",
             verdict,
+            "",
+            timing,
             "",
         ]
     )

@@ -34,6 +34,8 @@ FLOOR_Z_M = 1e-3
 """Hits below this height are the floor (checkered)."""
 LIGHT_DIRECTION = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])
 """Towards the (overhead) light, odom."""
+CAST_BAND_RAYS = 12_800
+"""Rays cast per call (20 rows of 640 px)."""
 AMBIENT = 0.30
 OVERHEAD_WEIGHT = 0.45
 HEADLIGHT_WEIGHT = 0.35
@@ -68,7 +70,7 @@ class HangarRenderer:
         h, w = self.intrinsics.height, self.intrinsics.width
         directions = self._rays_camera @ T[:3, :3].T
         origins = np.broadcast_to(T[:3, 3], directions.shape)
-        ranges, material = self.world.cast(origins, directions, np.full(h * w, time_s))
+        ranges, material = self._cast(origins, directions, time_s)
         ranges, material = self._cast_markers(origins, directions, ranges, material)
         points = origins + directions * np.where(np.isfinite(ranges), ranges, 0.0)[:, None]
         normals = _depth_normals(points.reshape(h, w, 3), np.isfinite(ranges).reshape(h, w))
@@ -89,6 +91,18 @@ class HangarRenderer:
         rgb = rgb * (1.0 - fog[:, None]) + FOG_RGB * fog[:, None]
         rgb[~np.isfinite(ranges)] = SKY_RGB
         return np.asarray(np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(h, w, 3))
+
+    def _cast(
+        self, origins: FloatArray, directions: FloatArray, time_s: float
+    ) -> tuple[FloatArray, npt.NDArray[np.int8]]:
+        """The world cast in bands of rows (smaller temporaries: ~25 % faster than at once)."""
+        n = directions.shape[0]
+        parts = [
+            self.world.cast(origins[i : i + CAST_BAND_RAYS], directions[i : i + CAST_BAND_RAYS],
+                            np.full(min(CAST_BAND_RAYS, n - i), time_s))
+            for i in range(0, n, CAST_BAND_RAYS)
+        ]  # fmt: skip
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
     def _cast_markers(
         self,

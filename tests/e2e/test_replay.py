@@ -32,8 +32,9 @@ from shared.topics import TOPIC_TAM_POSE
 from tests.e2e.conftest import START_TIMEOUT_S, LiveServer, free_port
 from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
 
-FLIGHT_POSES_WANTED = 60
-"""/tam/pose messages recorded before the agent lands (≥ 20 Hz: a few seconds)."""
+FLIGHT_POSES_WANTED = 40
+FLIGHT_DURATION_S = 3.0
+"""The agent lands once the server has recorded this much flight with that many poses."""
 AGENT_TIMEOUT_S = 40.0
 UI_TIMEOUT_MS = 20_000
 POSITION_TOL_M = 0.011
@@ -81,7 +82,8 @@ def _fly_short_flight(server: LiveServer, tmp_path: Path) -> str:
             assert time.monotonic() < deadline, "no flight with enough poses recorded"
             flights = httpx.get(server.base_url + "/api/flights").json()
             counts = flights[0].get("message_counts", {}) if flights else {}
-            if counts.get(TOPIC_TAM_POSE, 0) >= FLIGHT_POSES_WANTED:
+            long_enough = bool(flights) and flights[0]["duration"] >= FLIGHT_DURATION_S
+            if long_enough and counts.get(TOPIC_TAM_POSE, 0) >= FLIGHT_POSES_WANTED:
                 flight_id: str = flights[0]["id"]
                 break
             time.sleep(0.2)
@@ -144,10 +146,18 @@ def test_record_list_download_replay_and_seek(
     t_ns = start_ns + round(middle_s * NS_PER_S)
     expected = [p for log_ns, p in poses if log_ns <= t_ns][-1]
     card = page.locator(f'#replay-drones article.drone[data-drone="{DRONE_ID}"] .position')
-    text = f"x {expected[0]:.2f}  y {expected[1]:.2f}  z {expected[2]:.2f} m"
-    expect(card).to_have_text(text, timeout=UI_TIMEOUT_MS)
-    shown = [float(v) for v in re.findall(r"-?\d+\.\d+", card.inner_text())]
-    assert all(abs(a - b) <= POSITION_TOL_M for a, b in zip(shown, expected, strict=True))
+    expect(card).to_contain_text("x ", timeout=UI_TIMEOUT_MS)
+    deadline = time.monotonic() + UI_TIMEOUT_MS / 1000
+
+    def shown() -> list[float]:
+        return [float(v) for v in re.findall(r"-?\d+\.\d+", card.inner_text())]
+
+    while not (
+        len(shown()) == 3
+        and all(abs(a - b) <= POSITION_TOL_M for a, b in zip(shown(), expected, strict=True))
+    ):
+        assert time.monotonic() < deadline, f"page shows {card.inner_text()}, log has {expected}"
+        page.wait_for_timeout(100)
 
     # The replay's own 3D scene has the drone at that pose; the live scene was not touched.
     session = recording_server.app.state.replay.sessions[0]

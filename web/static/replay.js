@@ -59,32 +59,47 @@ function fmtDuration(s) {
   return m > 0 ? `${m} min ${(s - 60 * m).toFixed(0)} s` : `${s.toFixed(1)} s`;
 }
 
+function flightRow(body, id) {
+  // Rows are kept (keyed by flight id) and updated in place: a click never lands on a row
+  // that a refresh just replaced.
+  let tr = body.querySelector(`tr.flight[data-flight="${CSS.escape(id)}"]`);
+  if (!tr) {
+    tr = el("flight-row").content.firstElementChild.cloneNode(true);
+    tr.dataset.flight = id;
+    tr.querySelector(".flight-replay").addEventListener("click", () => startReplay(id));
+    const link = tr.querySelector(".flight-download");
+    link.href = `/api/flights/${encodeURIComponent(id)}/log.mcap`;
+    link.setAttribute("download", `${id}.mcap`);
+  }
+  return tr;
+}
+
+function setText(node, text) {
+  if (node.textContent !== text) node.textContent = text;
+}
+
 function renderFlights(flights) {
   const body = el("flights").querySelector("tbody");
-  const template = el("flight-row").content.firstElementChild;
   el("no-flights").classList.toggle("hidden", flights.length > 0);
-  body.replaceChildren(
-    ...flights.map((f) => {
-      const tr = template.cloneNode(true);
-      tr.dataset.flight = f.id;
-      tr.classList.toggle("selected", replay !== null && replay.flight === f.id);
-      const badge = tr.querySelector(".badge");
-      badge.textContent = f.state;
-      badge.className = `badge badge-${f.state}`;
-      if (f.error) badge.title = f.error;
-      tr.querySelector(".flight-drone").textContent = f.drone;
-      tr.querySelector(".flight-start").textContent = fmtStart(f.start);
-      tr.querySelector(".flight-duration").textContent = fmtDuration(f.duration);
-      const link = tr.querySelector(".flight-download");
-      link.href = `/api/flights/${encodeURIComponent(f.id)}/log.mcap`;
-      link.setAttribute("download", `${f.id}.mcap`);
-      const button = tr.querySelector(".flight-replay");
-      button.disabled = f.state === "recording" || f.state === "corrupt";
-      button.title = button.disabled ? `cannot replay a ${f.state} flight` : "replay this flight";
-      button.addEventListener("click", () => startReplay(f.id));
-      return tr;
-    }),
-  );
+  const rows = flights.map((f) => {
+    const tr = flightRow(body, f.id);
+    tr.classList.toggle("selected", replay !== null && replay.flight === f.id);
+    const badge = tr.querySelector(".badge");
+    setText(badge, f.state);
+    badge.className = `badge badge-${f.state}`;
+    badge.title = f.error || "";
+    setText(tr.querySelector(".flight-drone"), f.drone);
+    setText(tr.querySelector(".flight-start"), fmtStart(f.start));
+    setText(tr.querySelector(".flight-duration"), fmtDuration(f.duration));
+    const button = tr.querySelector(".flight-replay");
+    button.disabled = f.state === "recording" || f.state === "corrupt";
+    button.title = button.disabled ? `cannot replay a ${f.state} flight` : "replay this flight";
+    return tr;
+  });
+  rows.forEach((tr, i) => {
+    if (body.children[i] !== tr) body.insertBefore(tr, body.children[i] || null);
+  });
+  while (body.children.length > rows.length) body.lastElementChild.remove();
 }
 
 async function loadFlights() {

@@ -23,6 +23,9 @@ from shared import msgs, se3
 
 log = logging.getLogger(__name__)
 
+STOP_WAIT_S = 10.0
+"""An operator stop waits this long at most for the writer to finish the file."""
+
 
 class FlightLibrary:
     """Flights in ``folder``; :meth:`open` repairs crashed ones and starts the recorder."""
@@ -140,8 +143,9 @@ class FlightLibrary:
         return self.recorder.start(drone_id, by_operator=True)
 
     def stop_recording(self, drone_id: str) -> str | None:
-        """Operator stop (no automatic restart until the drone goes offline and back)."""
-        return self.recorder.stop(drone_id, by_operator=True)
+        """Operator stop (no automatic restart until the drone goes offline and back); returns
+        once the file is complete (or after :data:`STOP_WAIT_S`)."""
+        return self.recorder.stop(drone_id, by_operator=True, wait_s=STOP_WAIT_S)
 
     def recorder_status(self) -> dict[str, Any]:
         recorder = self.recorder

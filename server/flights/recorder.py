@@ -16,7 +16,7 @@ import shutil
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,7 @@ class _Flight:
     start_ns: int
     writer: FlightWriter | None = None
     failed: str | None = None
+    closed: threading.Event = field(default_factory=threading.Event)
 
 
 class Recorder:
@@ -166,8 +167,11 @@ class Recorder:
             ).start()
         return flight_id
 
-    def stop(self, drone_id: str, by_operator: bool = False) -> str | None:
-        """End the drone's recording; its flight id, or ``None`` if none was recording."""
+    def stop(
+        self, drone_id: str, by_operator: bool = False, wait_s: float | None = None
+    ) -> str | None:
+        """End the drone's recording; its flight id, or ``None`` if none was recording. With
+        ``wait_s``, wait up to that long for the file to be complete (not on the loop thread)."""
         with self._lock:
             if by_operator:
                 self._stopped_by_operator.add(drone_id)
@@ -175,6 +179,8 @@ class Recorder:
         if flight is None:
             return None
         self._queue.put(("close", flight))
+        if wait_s is not None and not flight.closed.wait(wait_s):
+            log.warning("flight %s is still closing after %.0f s", flight.id, wait_s)
         return flight.id
 
     def write(
@@ -336,6 +342,7 @@ class Recorder:
     def _forget(self, flight: _Flight) -> None:
         with self._lock:
             self._open.pop(flight.id, None)
+        flight.closed.set()
 
     def _flush_due(self) -> None:
         with self._lock:

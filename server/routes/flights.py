@@ -77,7 +77,8 @@ async def start_recording(
 async def stop_recording(
     body: DroneRequest, library: LibraryDep, _: OperatorDep
 ) -> dict[str, str | None]:
-    return {"flight": library.stop_recording(_drone_id(body))}
+    """Ends the drone's recording; returns once its file is complete."""
+    return {"flight": await run_in_threadpool(library.stop_recording, _drone_id(body))}
 
 
 @router.get("/{flight_id}")

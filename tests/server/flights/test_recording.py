@@ -84,9 +84,8 @@ def test_recorded_bytes_equal_published_and_any_mcap_reader_decodes_them(
     assert flights_client.post("/api/flights/stop", json={"drone": "d1"}).json() == {
         "flight": flight_id
     }
-    flight = wait_for(
-        lambda: (f := _flights(flights_client)[0])["state"] == "complete" and f, what="complete"
-    )
+    flight = _flights(flights_client)[0]  # the stop returns once the file is complete
+    assert flight["state"] == "complete"
     assert flight["id"] == flight_id and flight["drone"] == "d1"
     assert flight["message_counts"][TOPIC_TAM_STATUS] == 1
     assert flight["duration"] > 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -32,13 +33,11 @@ FLY_BEFORE_KILL_S = 3.45
 """Not a multiple of the 0.5 s flush interval: the kill lands late in a flush period."""
 LOSS_AT_MOST_S = 1.0
 """DESIGN §7: a killed server's log reads back up to its last second."""
-# TODO(#6): run `tam server` once agent/cli/commands.py adds flights_extension to the server.
-RUNNER = (
-    "import sys; from pathlib import Path; from server.cli import run_server; "
-    "from server.flights import flights_extension; "
-    "sys.exit(run_server(port=int(sys.argv[1]), dev=True, zenoh_listen=[sys.argv[2]], "
-    "data_dir=Path(sys.argv[3]), extensions=[flights_extension]))"
-)
+
+
+def _tam(*args: str) -> list[str]:
+    tam = shutil.which("tam")
+    return [tam, *args] if tam else [sys.executable, "-m", "agent.cli", *args]
 
 
 def _free_port() -> int:
@@ -69,7 +68,8 @@ class _Server:
         self.endpoint = f"tcp/127.0.0.1:{zenoh_port}"
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", RUNNER, str(self.port), self.endpoint, str(data_dir)],
+            _tam("server", "--dev", "--port", str(self.port), "--zenoh-listen", self.endpoint,
+                 "--data-dir", str(data_dir)),
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
         )  # fmt: skip
         assert self.proc.stdout is not None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -79,7 +80,10 @@ def process(args: argparse.Namespace) -> int:
         raise UsageError("need a raw log and --out (see tam process --help)")
     config = TamConfig.from_yaml(Path(args.config)) if args.config else TamConfig()
     out = Path(args.out)
-    data = load_raw_log(Path(args.raw))
+    zero = args.zero_angle
+    if zero is not None and not (math.isfinite(zero) and -math.pi < zero <= math.pi):
+        raise UsageError(f"--zero-angle must be a finite angle in (-pi, pi] rad, got {zero}")
+    data = load_raw_log(Path(args.raw), zero_angle_rad=zero)
     if data.damage:
         print(f"warning: {data.damage}; processing what was readable", file=sys.stderr)
     result = process_log(data, config, progress=not args.no_progress)
@@ -149,7 +153,6 @@ def _calibration_file(args: argparse.Namespace) -> Path:
 def calibrate(args: argparse.Namespace) -> int:
     """``tam calibrate``: progress on stderr, the estimate and the change, then the JSON line."""
     import json
-    import math
 
     from agent.calibration import estimate_zero_angle
     from agent.offline.log_data import load_raw_log

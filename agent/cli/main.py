@@ -127,6 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ro-out", help="also write the flight controller's odometry (.tum)")
     p.add_argument("--gt-out", help="also write the ground truth, if the log has it (.tum)")
     p.add_argument("--config", help="YAML overrides of the configuration")
+    p.add_argument(
+        "--zero-angle",
+        type=float,
+        metavar="RAD",
+        help="laser zero angle to use instead of the log's calibration metadata (e.g. the "
+        "value tam calibrate printed)",
+    )
     p.add_argument("--print-config", action="store_true", help="print the defaults as YAML")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=commands.process)

@@ -66,3 +66,24 @@ def test_not_an_mcap(tmp_path: Path) -> None:
     done = run_tam("calibrate", str(bad))
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "error" in done.stderr
+
+
+def _ape_origin(gt: Path, est: Path) -> float:
+    report = run_tam("eval", "--gt", str(gt), "--est", str(est))
+    line = next(x for x in report.stdout.splitlines() if x.startswith("APE (origin"))
+    return float(line.split()[3])
+
+
+def test_process_zero_angle_overrides_the_log(short_log: Path, tmp_path: Path) -> None:
+    """``tam process --zero-angle`` uses the given value: 3° off the truth is visibly worse."""
+    gt = tmp_path / "gt.tum"
+    apes = {}
+    for name, extra in (("log", []), ("off", ["--zero-angle", str(0.0375 + math.radians(3.0))])):
+        out = tmp_path / f"{name}.tum"
+        done = run_tam("process", str(short_log), "--out", str(out), "--gt-out", str(gt),
+                       "--no-progress", *extra)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        apes[name] = _ape_origin(gt, out)
+    assert apes["off"] > 2 * apes["log"]
+    bad = run_tam("process", str(short_log), "--out", str(tmp_path / "x.tum"), "--zero-angle", "4")
+    assert bad.returncode == 2 and "--zero-angle" in bad.stderr

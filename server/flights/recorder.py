@@ -288,7 +288,7 @@ class Recorder:
                 self._open_file(flight)
             elif op == "close":
                 self._close_file(flight)
-            elif flight.writer is None or flight.failed:
+            elif flight.writer is None or flight.failed or flight.closed.is_set():
                 return
             elif op == "msg":
                 _, _, topic, type_name, log_time_ns, data = item

@@ -69,7 +69,7 @@ async def start_recording(
     try:
         flight_id = library.start_recording(_drone_id(body))
     except RecordingRefused as exc:
-        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE, str(exc)) from None
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     return {"flight": flight_id}
 
 

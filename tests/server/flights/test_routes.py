@@ -69,6 +69,6 @@ def test_a_drone_below_the_free_space_floor_is_refused_and_reported(
         assert client.get("/api/flights").json() == []
         login_operator(client)
         started = client.post("/api/flights/start", json={"drone": "d1"})
-        assert started.status_code == 507
+        assert started.status_code == 409
         assert "below the floor" in started.json()["detail"]
         assert client.post("/api/flights/start", json={"drone": "../x"}).status_code == 422

@@ -4,6 +4,7 @@ keeps the value."""
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 import sys
@@ -148,8 +149,18 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
         page.click("#cal-apply")
         expect(page.locator("#cal-apply-msg")).to_contain_text("in force", timeout=10_000)
         applied = float(_calibration(page, station.base_url)["zero_angle_rad"])  # type: ignore[arg-type]
-        assert applied == pytest.approx(candidate_deg * 3.141592653589793 / 180, abs=1e-9)
+        assert applied == pytest.approx(math.radians(candidate_deg), abs=1e-9)
         expect(page.locator("#cal-history tbody tr")).to_have_count(1, timeout=10_000)
+
+        # The wall estimate over the last seconds finds the simulator's truth again.
+        page.select_option("#cal-method", "wall")
+        page.fill("#cal-seconds", "8")
+        page.click("#cal-estimate")
+        expect(page.locator("#cal-estimate-out")).to_contain_text("±", timeout=AGENT_TIMEOUT_MS)
+        estimated_deg = float(page.locator("#cal-estimate-out").inner_text().split("°")[0])
+        assert abs(estimated_deg - math.degrees(SIM_TRUE_ZERO_RAD)) < 0.1
+        page.click("#cal-use-estimate")
+        assert abs(float(page.locator("#cal-candidate").input_value()) - estimated_deg) < 0.01
 
         stop_agent(agent)
         agent = start_agent(station.endpoint, tmp_path)

@@ -108,13 +108,15 @@ def page() -> Iterator[Page]:
 
 
 def _logged_poses(path: Path) -> list[tuple[int, tuple[float, float, float]]]:
-    """(log time, position) of every /tam/pose, read by the independent MCAP + ROS 2 reader."""
+    """(log time, position) of every /tam/pose, read by the independent MCAP + ROS 2 reader,
+    which must decode every message of the log."""
     poses = []
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for _, _, message, ros in reader.iter_decoded_messages(topics=[TOPIC_TAM_POSE]):
-            p = ros.pose.pose.position
-            poses.append((message.log_time, (p.x, p.y, p.z)))
+        for _, channel, message, ros in reader.iter_decoded_messages():
+            if channel.topic == TOPIC_TAM_POSE:
+                p = ros.pose.pose.position
+                poses.append((message.log_time, (p.x, p.y, p.z)))
     return poses
 
 

@@ -51,6 +51,8 @@ class _Flight:
     writer: FlightWriter | None = None
     failed: str | None = None
     closed: threading.Event = field(default_factory=threading.Event)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    """Every record written (or queued) so far, a later one of a name winning."""
 
 
 class Recorder:
@@ -108,6 +110,7 @@ class Recorder:
         """Stats of an open flight so far, ``None`` if it is not open."""
         with self._lock:
             flight = self._open.get(flight_id)
+            metadata = dict(flight.metadata) if flight is not None else {}
         if flight is None:
             return None
         writer = flight.writer
@@ -122,6 +125,7 @@ class Recorder:
             message_counts=dict(stats.counts) if stats else {},
             size_bytes=writer.flushed_bytes if writer else 0,
             error=flight.failed,
+            metadata={name: dict(record) for name, record in metadata.items()},
         )
 
     def flushed_bytes(self, flight_id: str) -> int | None:
@@ -158,6 +162,12 @@ class Recorder:
             path = self._catalog.folder / f"{flight_id}.mcap"
             path.touch(exist_ok=False)  # reserve the id before the writer thread opens it
             flight = _Flight(flight_id, drone_id, path, start_ns)
+            flight.metadata[FLIGHT_METADATA] = {
+                "drone": drone_id,
+                "flight_id": flight_id,
+                "server_version": self._server_version,
+                "started_ns": str(start_ns),
+            }
             self._active[drone_id] = self._open[flight_id] = flight
         self._queue.put(("open", flight))  # blocking: start/stop are never dropped
         log.info("recording flight %s of drone %s", flight_id, drone_id)
@@ -198,8 +208,14 @@ class Recorder:
             flight = self._active.get(drone_id)
         if flight is None:
             return False
-        self._queue.put(("meta", flight, name, dict(data)))
+        self._queue_metadata(flight, name, data)
         return True
+
+    def _queue_metadata(self, flight: _Flight, name: str, data: Mapping[str, str]) -> None:
+        record = dict(data)
+        with self._lock:
+            flight.metadata[name] = record
+        self._queue.put(("meta", flight, name, record))
 
     def on_raw(self, drone_id: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
         """Registry raw listener (Zenoh thread): record the payload as received."""
@@ -266,7 +282,7 @@ class Recorder:
             log.exception("asking drone %s for its configuration failed", flight.drone)
             return
         for name, data in records.items():
-            self._queue.put(("meta", flight, name, dict(data)))
+            self._queue_metadata(flight, name, data)
 
     # -- writer thread -----------------------------------------------------------------------
     def _run(self) -> None:
@@ -304,14 +320,8 @@ class Recorder:
                 self._forget(flight)
 
     def _open_file(self, flight: _Flight) -> None:
-        metadata = {
-            FLIGHT_METADATA: {
-                "drone": flight.drone,
-                "flight_id": flight.id,
-                "server_version": self._server_version,
-                "started_ns": str(flight.start_ns),
-            }
-        }
+        with self._lock:
+            metadata = dict(flight.metadata)
         flight.writer = FlightWriter(flight.path, flight.start_ns, metadata)
 
     def _close_file(self, flight: _Flight) -> None:

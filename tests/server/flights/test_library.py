@@ -142,3 +142,26 @@ def test_below_the_free_space_floor_no_recording_starts_and_the_reason_is_kept(
         assert list(folder.iterdir()) == []
     finally:
         library.close()
+
+
+def test_metadata_and_extra_messages_go_into_the_recording_flight(tmp_path: Path) -> None:
+    library = _library(tmp_path / "flights")
+    try:
+        assert not library.add_metadata("d1", "camera", {"fx": "500"})  # nothing recording
+        flight_id = library.start_recording("d1")
+        assert library.active_flight("d1") == flight_id
+        assert library.add_metadata("d1", "camera", {"fx": "500"})
+        assert library.write_message("d1", "/tam/pose", POSE_TYPE, BASE_STAMP_NS, pose_bytes(0))
+        live = library.info(flight_id)
+        assert live.state == "recording"
+        assert live.metadata["camera"] == {"fx": "500"}
+        assert live.metadata["flight"]["drone"] == "d1"
+        library.stop_recording("d1")
+        done = library.info(flight_id)
+        assert done.state == "complete" and done.message_counts == {TOPIC_TAM_POSE: 1}
+        assert done.metadata["camera"] == {"fx": "500"}
+        reader = RawLogReader(library.path_of(flight_id), strict=True)
+        assert reader.metadata()["camera"] == {"fx": "500"}
+        assert [m.data for m in reader.raw_messages()] == [pose_bytes(0)]
+    finally:
+        library.close()

@@ -90,15 +90,14 @@ def fit_wall(points_base: FloatArray, rng: np.random.Generator) -> WallFit | Non
         _, s, vt = np.linalg.svd(inl - centre, full_matrices=False)
         normal = vt[2] if vt[2, 0] >= 0 else -vt[2]
         offset = float(normal @ centre)
-    residual_m = s[2] / np.sqrt(inl.shape[0])
-    # σ of the normal's yaw: residual σ over the in-plane horizontal spread, √N points.
-    spread_m = (
-        s[1] / np.sqrt(inl.shape[0])
-        if abs(vt[1, 2]) < abs(vt[0, 2])
-        else s[0] / np.sqrt(inl.shape[0])
-    )
-    sigma = float(residual_m / max(spread_m, 1e-6) / np.sqrt(inl.shape[0]))
-    return WallFit(normal, float(np.arctan2(normal[1], normal[0])), sigma, int(inl.shape[0]))
+    n_inl = inl.shape[0]
+    residual_m = s[2] / np.sqrt(n_inl)  # σ of the points about the plane
+    # σ of the normal's yaw: residual σ over the spread along the wall's horizontal direction
+    # (the principal direction with the smaller vertical part), over √N.
+    horizontal = 1 if abs(vt[1, 2]) < abs(vt[0, 2]) else 0
+    spread_m = s[horizontal] / np.sqrt(n_inl)
+    sigma = float(residual_m / max(spread_m, 1e-6) / np.sqrt(n_inl))
+    return WallFit(normal, float(np.arctan2(normal[1], normal[0])), sigma, int(n_inl))
 
 
 def _still_sweeps(data: RawLogData, sweeps: list[Sweep]) -> list[Sweep]:

@@ -50,7 +50,7 @@ def replay_extension(app: FastAPI) -> None:
     app.state.replay = manager
     app.include_router(router)
     viewer = [a for a in typing.get_args(ViewerDep) if isinstance(a, Depends)]
-    register_session_proxy(
+    close_proxy = register_session_proxy(
         app, VISER_REPLAY_PREFIX, lambda key: manager.get(key).scene.port, viewer
     )
 
@@ -59,6 +59,7 @@ def replay_extension(app: FastAPI) -> None:
 
     async def stop(app_: FastAPI) -> None:
         await manager.close_all()
+        await close_proxy()
 
     app.state.startup_hooks.append(start)
     app.state.shutdown_hooks.append(stop)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import Callable, MutableMapping, Sequence
+from collections.abc import Awaitable, Callable, MutableMapping, Sequence
 from typing import Any, cast
 
 import httpx
@@ -98,18 +98,22 @@ def register_session_proxy(
     prefix: str,
     port_of: Callable[[str], int],
     dependencies: Sequence[Depends] = (),
-) -> None:
+) -> Callable[[], Awaitable[None]]:
     """``GET <prefix>/<id>/{path}`` and ``WS <prefix>/<id>`` to the viser server on
-    ``port_of(id)`` (which raises ``LookupError`` for an unknown id: 404 / websocket refused)."""
+    ``port_of(id)`` (which raises ``LookupError`` for an unknown id: 404 / websocket refused).
+    Returns the coroutine function that closes the proxy's HTTP client (call it at shutdown)."""
     deps = list(dependencies)
-    not_found = Response('{"detail": "no such 3D view"}', 404, media_type="application/json")
+    clients: dict[str, httpx.AsyncClient] = {}
+
+    def not_found() -> Response:
+        return Response('{"detail": "no such 3D view"}', 404, media_type="application/json")
 
     @app.get(prefix + "/{key}", include_in_schema=False, dependencies=deps)
     async def session_root(key: str) -> Response:
         try:
             port_of(key)
         except LookupError:
-            return not_found
+            return not_found()
         return RedirectResponse(f"{prefix}/{key}/")
 
     @app.get(prefix + "/{key}/{path:path}", include_in_schema=False, dependencies=deps)
@@ -117,15 +121,17 @@ def register_session_proxy(
         try:
             port = port_of(key)
         except LookupError:
-            return not_found
-        async with httpx.AsyncClient(timeout=UPSTREAM_TIMEOUT_S) as client:
-            try:
-                upstream = await client.get(f"http://127.0.0.1:{port}/{path}")
-            except httpx.HTTPError as exc:
-                log.warning("viser proxy: %s/%s unreachable: %s", prefix, key, exc)
-                return Response(
-                    '{"detail": "3D view not available"}', 503, media_type="application/json"
-                )
+            return not_found()
+        client = clients.get("c")
+        if client is None:
+            client = clients["c"] = httpx.AsyncClient(timeout=UPSTREAM_TIMEOUT_S)
+        try:
+            upstream = await client.get(f"http://127.0.0.1:{port}/{path}")
+        except httpx.HTTPError as exc:
+            log.warning("viser proxy: %s/%s unreachable: %s", prefix, key, exc)
+            return Response(
+                '{"detail": "3D view not available"}', 503, media_type="application/json"
+            )
         headers = {k: v for k, v in upstream.headers.items() if k.lower() in _PASSED_HEADERS}
         return Response(upstream.content, upstream.status_code, headers=headers)
 
@@ -139,6 +145,13 @@ def register_session_proxy(
 
     app.add_api_websocket_route(prefix + "/{key}", session_socket, dependencies=deps)
     app.add_api_websocket_route(prefix + "/{key}/", session_socket, dependencies=deps)
+
+    async def close() -> None:
+        client = clients.pop("c", None)
+        if client is not None:
+            await client.aclose()
+
+    return close
 
 
 async def proxy_websocket(websocket: WebSocket, upstream_url: str) -> None:

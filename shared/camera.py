@@ -17,7 +17,9 @@ Conventions (written once, here):
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -157,3 +159,32 @@ def parse_camera_frame_id(frame_id: str) -> tuple[str, int | None]:
     if not sep or not tail.isdigit() or len(tail) > 18:
         return frame_id, None
     return frame, int(tail)
+
+
+CAMERA_METADATA = "camera"
+"""Name of the MCAP metadata record / ``cmd/info`` field describing the camera."""
+
+
+def camera_metadata(intrinsics: PinholeIntrinsics, T_base_camera: npt.ArrayLike) -> dict[str, str]:
+    """The ``camera`` metadata record (strings only, as MCAP metadata): ``intrinsics`` (JSON of
+    :meth:`PinholeIntrinsics.to_dict`), ``T_base_camera`` (JSON 4×4, row-major), ``frame``."""
+    T = np.asarray(T_base_camera, dtype=np.float64)
+    return {
+        "intrinsics": json.dumps(intrinsics.to_dict()),
+        "T_base_camera": json.dumps(T.tolist()),
+        "frame": CAMERA_FRAME,
+    }
+
+
+def parse_camera_metadata(
+    record: Mapping[str, str],
+) -> tuple[PinholeIntrinsics, FloatArray]:
+    """Inverse of :func:`camera_metadata`; :class:`CameraError` if malformed."""
+    try:
+        intrinsics = PinholeIntrinsics.from_dict(json.loads(record["intrinsics"]))
+        T = np.asarray(json.loads(record["T_base_camera"]), dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CameraError(f"malformed camera metadata: {exc}") from None
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise CameraError("T_base_camera must be a finite 4×4 matrix")
+    return intrinsics, T

@@ -83,10 +83,12 @@ class ImageService:
             camera.camera_mount() if T_base_camera is None else T_base_camera, dtype=np.float64
         )
         self.live_intrinsics = intrinsics or camera.PinholeIntrinsics.from_hfov()
-        """The drone camera's intrinsics (the agent does not send them yet: the sim camera's)."""
+        """Default drone camera intrinsics when a flight has no ``camera`` metadata (the sim
+        camera's); ``T_base_camera`` likewise."""
         self.is_online = is_online
         self.counters: Counter[str] = Counter()
         self._listeners: tuple[ImageListener, ...] = ()
+        self._models: dict[str, tuple[camera.PinholeIntrinsics, npt.NDArray[np.float64]]] = {}
         self._queue: queue.Queue[tuple[str, int, bytes] | None] = queue.Queue(QUEUE_SIZE)
         self._thread = threading.Thread(target=self._run, name="tam-images", daemon=True)
 
@@ -170,11 +172,12 @@ class ImageService:
             return None
         _, sequence = camera.parse_camera_frame_id(msg.header.frame_id)
         stamp_ns = msg.header.stamp.to_ns()
+        intrinsics, T_base_camera = self.camera_model(flight_id)
         if stamp_ns > 0:
             self.poses.wait_for(drone_id, stamp_ns, POSE_WAIT_S)
             stamps, T = self.poses.arrays(drone_id)
             tag = tagging.tag_image(
-                stamps, T, stamp_ns, self.T_base_camera, drone_offline=not self.is_online(drone_id)
+                stamps, T, stamp_ns, T_base_camera, drone_offline=not self.is_online(drone_id)
             )
         else:  # the agent had no exposure time: the EXIF says why
             exposure = read_exposure(msg.data)
@@ -192,7 +195,7 @@ class ImageService:
             received_ns=recv_time_ns,
             tag=tag,
             sequence=sequence,
-            intrinsics=self._intrinsics_for(width, height),
+            intrinsics=self._intrinsics_for(intrinsics, width, height),
         )
         stored, created = self.store.add(record, msg.data)
         if not created:
@@ -204,9 +207,32 @@ class ImageService:
         self._notify(stored)
         return stored
 
-    def _intrinsics_for(self, width: int, height: int) -> camera.PinholeIntrinsics | None:
-        k = self.live_intrinsics
-        return k if (k.width, k.height) == (width, height) else None
+    def camera_model(
+        self, flight_id: str
+    ) -> tuple[camera.PinholeIntrinsics | None, npt.NDArray[np.float64]]:
+        """The drone camera of a flight: from its ``camera`` metadata record when the agent
+        reported one, else the defaults (the sim camera's intrinsics and mount)."""
+        cached = self._models.get(flight_id)
+        if cached is not None:
+            return cached
+        try:
+            metadata = getattr(self.flights.info(flight_id), "metadata", None) or {}
+            record = metadata.get(camera.CAMERA_METADATA)
+        except Exception:
+            record = None
+        if record:
+            try:
+                model = camera.parse_camera_metadata(record)
+                self._models[flight_id] = model
+                return model
+            except camera.CameraError as exc:
+                log.warning("flight %s: %s; default camera assumed", flight_id, exc)
+        return self.live_intrinsics, self.T_base_camera
+
+    def _intrinsics_for(
+        self, k: camera.PinholeIntrinsics | None, width: int, height: int
+    ) -> camera.PinholeIntrinsics | None:
+        return k if k is not None and (k.width, k.height) == (width, height) else None
 
     def _record_tag(self, record: ImageRecord) -> None:
         body = record.to_dict()
@@ -236,9 +262,10 @@ class ImageService:
         info = self.flights.info(flight_id)
         drone = str(getattr(info, "drone", "") or "")
         exposure = read_exposure(data, clock_offset_s)
+        _, T_base_camera = self.camera_model(flight_id)
         if exposure.usable:
             stamps, T = self.flights.trajectory(flight_id)
-            tag = tagging.tag_image(stamps, T, exposure.stamp_ns, self.T_base_camera)
+            tag = tagging.tag_image(stamps, T, exposure.stamp_ns, T_base_camera)
         else:
             tag = tagging.untagged(exposure.stamp_ns, exposure.reason or tagging.REASON_NO_EXPOSURE)
         record = ImageRecord(
@@ -265,13 +292,14 @@ class ImageService:
         """Recompute every image's tag against the flight's recorded trajectory (all poses,
         after any reprocessing); records and returns the changes."""
         stamps, T = self.flights.trajectory(flight_id)
+        _, T_base_camera = self.camera_model(flight_id)
         changes: list[tuple[ImageRecord, tagging.TagChange]] = []
         for record in self.store.records(flight_id):
             if record.tag.stamp_ns is None or record.tag.reason == tagging.REASON_CLOCK_UNKNOWN:
                 continue
             if stamps.size == 0:
                 continue
-            change = tagging.retag(record.tag, stamps, T, self.T_base_camera)
+            change = tagging.retag(record.tag, stamps, T, T_base_camera)
             if change.changed:
                 updated = record.with_retag(change)
                 self.store.update(updated)
@@ -293,12 +321,18 @@ class ImageService:
         return self.zip_entries(flight_id), drone
 
     def zip_entries(self, flight_id: str) -> list[ZipEntry]:
-        return [
-            ZipEntry(
-                ExportImage(r.name, r.tag, r.intrinsics), self.store.image_path(flight_id, r.name)
+        """One entry per stored image; live images get the flight's camera intrinsics."""
+        model_k, _ = self.camera_model(flight_id)
+        entries = []
+        for r in self.store.records(flight_id):
+            k = (
+                self._intrinsics_for(model_k, r.width, r.height)
+                if r.source == SOURCE_LIVE
+                else None
             )
-            for r in self.store.records(flight_id)
-        ]
+            image = ExportImage(r.name, r.tag, k or r.intrinsics)
+            entries.append(ZipEntry(image, self.store.image_path(flight_id, r.name)))
+        return entries
 
 
 def require_flight(flights: FlightsLike, flight_id: str) -> None:

@@ -49,3 +49,16 @@ def test_frame_id_carries_the_sequence_number() -> None:
         camera.camera_frame_id(-1)
     with pytest.raises(camera.CameraError):
         camera.PinholeIntrinsics(0, 10, 1.0, 1.0, 0.0, 0.0)
+
+
+def test_camera_metadata_round_trip_and_refusal() -> None:
+    intrinsics = camera.PinholeIntrinsics(1024, 768, 800.0, 801.0, 510.0, 380.0)
+    T = camera.camera_mount(pitch_down_rad=0.4)
+    back_k, back_T = camera.parse_camera_metadata(camera.camera_metadata(intrinsics, T))
+    assert back_k == intrinsics
+    np.testing.assert_allclose(back_T, T)
+    with pytest.raises(camera.CameraError):
+        camera.parse_camera_metadata({"intrinsics": "{}", "T_base_camera": "[]"})
+    good = camera.camera_metadata(intrinsics, T)
+    with pytest.raises(camera.CameraError):
+        camera.parse_camera_metadata({**good, "T_base_camera": "[[1, 2], [3, 4]]"})

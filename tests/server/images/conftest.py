@@ -20,7 +20,7 @@ from server.images import images_extension
 from server.settings import load_settings
 from shared import camera, msgs, se3
 from shared.conversions import odometry_msg
-from shared.keys import topic_key
+from shared.keys import liveliness_key, topic_key
 from shared.topics import TOPIC_CAMERA, TOPIC_TAM_POSE
 from shared.zenoh_config import client_config
 from tests.server.conftest import OPERATOR_PASSWORD, SECRET_KEY, VIEWER_PASSWORD, wait_for
@@ -94,10 +94,13 @@ def client(tmp_path: Path, endpoint: str) -> Iterator[TestClient]:
 
 @pytest.fixture
 def drone(endpoint: str, client: TestClient) -> Iterator[zenoh.Session]:
+    """The drone's session, with its liveliness token (online while the test runs)."""
     session = zenoh.open(zenoh.Config.from_json5(client_config([endpoint])))
+    token = session.liveliness().declare_token(liveliness_key("d1"))
     try:
         yield session
     finally:
+        token.undeclare()
         session.close()
 
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ import zenoh
 from fastapi.testclient import TestClient
 
 from agent.rawlog import RawLogReader
+from server import inspection
 from server.images.service import TOPIC_IMAGE_TAG
 from shared import camera, msgs, se3, tagging
 from shared.topics import TOPIC_CAMERA
@@ -120,3 +123,30 @@ def test_tags_are_recomputed_when_the_recorded_trajectory_is_better(
     np.testing.assert_allclose(after["tag"]["position"], expected[:3, 3], atol=1e-6)
     again = client.post(f"/api/flights/{flight_id}/images/retag").json()
     assert again["changed"] == []
+
+
+def test_the_recorded_camera_metadata_sets_the_mount_for_retagging(
+    client: TestClient, drone: zenoh.Session
+) -> None:
+    """A flight whose log carries a ``camera`` record (the agent's mount): tags recomputed after
+    landing use it (live tags made before it was known used the default mount)."""
+    flight_id = fly(client, drone)
+    exposure_ns = BASE_STAMP_NS + 30 * POSE_PERIOD_NS
+    put(drone, TOPIC_CAMERA, image_bytes(exposure_ns, 1))
+    wait_for(lambda: _images(client, flight_id), what="the image")
+    intrinsics = camera.PinholeIntrinsics(640, 480, 400.0, 400.0, 320.0, 240.0)
+    T_base_camera = camera.camera_mount((0.0, 0.1, -0.2), pitch_down_rad=np.radians(45.0))
+    flights = client.app.state.flights  # type: ignore[attr-defined]
+    assert flights.add_metadata("d1", "camera", camera.camera_metadata(intrinsics, T_base_camera))
+    land(client)
+    wait_for(lambda: "camera" in flights.info(flight_id).metadata, what="the camera record")
+    (change,) = client.post(f"/api/flights/{flight_id}/images/retag").json()["changed"]
+    assert change["turned_deg"] == pytest.approx(35.0, abs=1e-6)  # 10° → 45° pitch
+    (image,) = _images(client, flight_id)
+    expected = se3.compose(T_odom_base_at(exposure_ns), T_base_camera)
+    np.testing.assert_allclose(image["tag"]["position"], expected[:3, 3], atol=1e-6)
+    with zipfile.ZipFile(
+        io.BytesIO(client.get(f"/api/flights/{flight_id}/inspection.zip").content)
+    ) as z:
+        (frame,) = inspection.read_transforms(z.read("transforms.json").decode())
+    assert frame.intrinsics == intrinsics

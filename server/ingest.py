@@ -79,6 +79,12 @@ class ZenohIngest:
         self._closed = False
         self._warnings = _RateLimitedWarnings()
 
+    @property
+    def session(self) -> zenoh.Session | None:
+        """The open router session (None before :meth:`open` and after :meth:`close`): other
+        parts of the server query agents through it (``session.get``)."""
+        return self._session
+
     def open(self, loop: asyncio.AbstractEventLoop) -> None:
         """Open the router session (listening on ``listen``) and declare the subscribers."""
         self._loop = loop

@@ -20,6 +20,7 @@ import psutil
 from agent.live.calibration import AgentCalibration
 from agent.live.commands import info_handler
 from agent.live.errors import LiveError
+from agent.live.log_transfer import LogTransfer
 from agent.live.monitor import SensorMonitor
 from agent.live.pipeline import LivePipeline, PoseEstimate
 from agent.live.publisher import ZenohPublisher
@@ -87,6 +88,12 @@ class LiveAgent:
                 calibration_source=self.calibration.source,
                 metadata={"agent": {"drone_id": self.drone_id, "config": self.config.to_yaml()}},
             )
+        if record_dir is not None:
+            transfer = LogTransfer(
+                record_dir, lambda: self.recorder.path if self.recorder else None
+            )
+            for command, handler in transfer.handlers().items():
+                self.publisher.add_command(command, handler)
         self.calibration.attach(self.pipeline, self.recorder)
         self.calibration.register(self.publisher)
         self.messages = 0

@@ -16,6 +16,7 @@ Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 3] [--out bench/res
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -137,18 +138,20 @@ def render_timing() -> str:
 
     sim = HangarSimulator(SCENARIOS["orbit"], 0)
     cam = SimCamera(sim)
-    render_s, jpeg_s = [], []
+    wall_s, cpu_s, jpeg_s = [], [], []
     for i in range(RENDER_REPEATS):
         stamp = sim.start_ns + (10 + 7 * i) * NS_PER_S
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rgb = cam.renderer.render(cam.T_odom_camera_true(stamp), sim.to_s(stamp))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         encode_jpeg(rgb, stamp)
-        render_s.append(t1 - t0)
+        wall_s.append(t1 - t0)
+        cpu_s.append(c1 - c0)
         jpeg_s.append(time.perf_counter() - t1)
     return (
-        f"Sim camera, 640×480: ray casting + shading {np.median(render_s) * 1000:.0f} ms, "
-        f"JPEG {np.median(jpeg_s) * 1000:.0f} ms (median of {RENDER_REPEATS}, this machine)."
+        f"Sim camera, 640×480 (median of {RENDER_REPEATS} orbit poses): ray casting + shading "
+        f"{np.median(cpu_s) * 1000:.0f} ms CPU ({np.median(wall_s) * 1000:.0f} ms wall on this "
+        f"machine, load average {os.getloadavg()[0]:.1f}), JPEG {np.median(jpeg_s) * 1000:.0f} ms."
     )
 
 

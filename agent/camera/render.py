@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.sim.primitives import FloatArray, Spheres
-from agent.sim.world import MATERIAL_GLOSSY, MATERIAL_NONE, World
+from agent.sim.world import MATERIAL_GLOSSY, World
 from shared import camera, se3
 
 RGBImage = npt.NDArray[np.uint8]
@@ -25,6 +25,8 @@ MATTE_RGB = np.array([0.72, 0.70, 0.66])
 GLOSSY_RGB = np.array([0.92, 0.94, 0.98])
 FLOOR_DARK_RGB = np.array([0.45, 0.45, 0.47])
 MARKER_RGB = np.array([1.0, 0.05, 0.05])
+_PALETTE = np.stack([MATTE_RGB, GLOSSY_RGB, FLOOR_DARK_RGB, MARKER_RGB])
+"""Albedo by shade index: matte, glossy, dark floor tile, marker."""
 SKY_RGB = np.array([0.55, 0.62, 0.70])
 FOG_RGB = np.array([0.60, 0.62, 0.66])
 FOG_DISTANCE_M = 60.0
@@ -68,28 +70,30 @@ class HangarRenderer:
         walkers where they are at ``time_s`` (s since the simulation start)."""
         T = np.asarray(T_odom_camera, dtype=np.float64)
         h, w = self.intrinsics.height, self.intrinsics.width
-        directions = self._rays_camera @ T[:3, :3].T
+        directions = np.einsum("nk,jk->nj", self._rays_camera, T[:3, :3])  # R @ ray, fast
         origins = np.broadcast_to(T[:3, 3], directions.shape)
         ranges, material = self._cast(origins, directions, time_s)
         ranges, material = self._cast_markers(origins, directions, ranges, material)
-        points = origins + directions * np.where(np.isfinite(ranges), ranges, 0.0)[:, None]
-        normals = _depth_normals(points.reshape(h, w, 3), np.isfinite(ranges).reshape(h, w))
-        normals = normals.reshape(-1, 3)
-        facing = np.einsum("nk,nk->n", normals, directions) > 0.0
-        normals[facing] *= -1.0  # towards the camera
-        albedo = np.where(material[:, None] == MATERIAL_GLOSSY, GLOSSY_RGB, MATTE_RGB)
-        floor = (points[:, 2] < FLOOR_Z_M) & (material != MATERIAL_NONE)
-        tiles = np.floor(points[:, 0] / FLOOR_TILE_M) + np.floor(points[:, 1] / FLOOR_TILE_M)
-        albedo = np.where((floor & (tiles % 2 == 0))[:, None], FLOOR_DARK_RGB, albedo)
-        overhead = np.clip(normals @ LIGHT_DIRECTION, 0.0, 1.0)
-        headlight = np.clip(-np.einsum("nk,nk->n", normals, directions), 0.0, 1.0)
+        hit = np.isfinite(ranges)
+        points = origins + directions * np.where(hit, ranges, 0.0)[:, None]
+        normals = _depth_normals(points.reshape(h, w, 3), hit.reshape(h, w)).reshape(-1, 3)
+        cos_view = np.einsum("nk,nk->n", normals, directions)
+        flip = np.where(cos_view > 0.0, -1.0, 1.0)  # normals towards the camera
+        overhead = np.clip(flip * np.einsum("nk,k->n", normals, LIGHT_DIRECTION), 0.0, 1.0)
+        headlight = np.clip(-flip * cos_view, 0.0, 1.0)
         light = AMBIENT + OVERHEAD_WEIGHT * overhead + HEADLIGHT_WEIGHT * headlight
-        rgb = albedo * light[:, None]
+        shade = np.where(material == MATERIAL_GLOSSY, 1, 0).astype(np.intp)  # palette index
+        floor = hit & (points[:, 2] < FLOOR_Z_M)
+        tiles = np.floor(points[floor, 0] / FLOOR_TILE_M) + np.floor(
+            points[floor, 1] / FLOOR_TILE_M
+        )
+        shade[np.flatnonzero(floor)[tiles % 2 == 0]] = 2
         marker = material == MATERIAL_MARKER
-        rgb[marker] = MARKER_RGB * (0.6 + 0.4 * headlight[marker, None])
-        fog = 1.0 - np.exp(-np.where(np.isfinite(ranges), ranges, np.inf) / FOG_DISTANCE_M)
-        rgb = rgb * (1.0 - fog[:, None]) + FOG_RGB * fog[:, None]
-        rgb[~np.isfinite(ranges)] = SKY_RGB
+        shade[marker] = 3
+        light[marker] = 0.6 + 0.4 * headlight[marker]
+        fog = np.where(hit, -np.expm1(-np.where(hit, ranges, 0.0) / FOG_DISTANCE_M), 1.0)
+        rgb = _PALETTE[shade] * (light * (1.0 - fog))[:, None] + FOG_RGB * fog[:, None]
+        rgb[~hit] = SKY_RGB
         return np.asarray(np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(h, w, 3))
 
     def _cast(

@@ -134,14 +134,23 @@ async def _measure_session(path: Path, seeks: int, seed: int) -> dict[str, float
     from server.viz.scene import DroneScene
 
     out: dict[str, float] = {}
+    scene = await asyncio.to_thread(DroneScene)
     t0 = time.perf_counter()
     timeline = await asyncio.to_thread(FlightTimeline, path)
     out["open_s"] = time.perf_counter() - t0
+    session = ReplaySession("bench", path.stem, timeline, scene)
+    # Right after opening, a seek near the end: shown at once with the map built so far, the
+    # full map follows when the background builder gets there.
+    t1 = time.perf_counter()
+    await session.seek(timeline.end_ns - NS_PER_S)
+    out["early_seek_s"] = time.perf_counter() - t1
+    while session._map_pending:
+        await session.tick()
+        await asyncio.sleep(TICK_S)
+    out["early_map_s"] = time.perf_counter() - t1
     await asyncio.to_thread(timeline.wait_map)
     out["map_ready_s"] = time.perf_counter() - t0
     out["map_mb"] = timeline._map.nbytes / 1e6
-    scene = await asyncio.to_thread(DroneScene)
-    session = ReplaySession("bench", path.stem, timeline, scene)
     try:
         rng = np.random.default_rng(seed)
         targets = rng.uniform(timeline.start_ns, timeline.end_ns, seeks).astype(np.int64)
@@ -207,17 +216,21 @@ def main(argv: list[str] | None = None) -> int:
     path = flights_dir / f"sim-{args.minutes:g}min.mcap"
     if not path.exists():
         generate_flight(path, args.minutes * 60.0)
+    path.with_suffix(".json").unlink(missing_ok=True)  # the library's cached stats: list cold
     list_first_s, list_s, n_flights = measure_list(flights_dir)
     result = asyncio.run(_measure_session(path, args.seeks, args.seed))
     size_mb = path.stat().st_size / 1e6
     rows = [
         ("flight", f"{args.minutes:g} min simulated ({SCENARIO}), {size_mb:.0f} MB", ""),
         ("file size per minute", f"{size_mb / args.minutes:.1f} MB/min", ""),
-        ("list (flight library, 1st / then)",
+        ("list (flight library: cold / cached stats)",
          f"{list_first_s * 1e3:.0f} / {list_s * 1e3:.1f} ms ({n_flights} flight)", ""),
         ("open (index + poses)", f"{result['open_s']:.2f} s", ""),
         ("map timeline complete (background)",
          f"{result['map_ready_s']:.2f} s, {result['map_mb']:.0f} MB", ""),
+        ("seek to the end right after opening",
+         f"{result['early_seek_s'] * 1e3:.0f} ms, its full map after "
+         f"{result['early_map_s']:.1f} s", "map built so far shown first"),
         (f"seek, {args.seeks} random times (engine only) p50/p95",
          f"{result['seek_engine_p50_ms']:.0f} / {result['seek_engine_p95_ms']:.0f} ms", ""),
         (f"seek, {args.seeks} random times (engine + 3D scene) p50/p95",

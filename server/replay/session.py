@@ -4,7 +4,9 @@ The path is the live one (DESIGN §1): decoded messages go into a :class:`DroneR
 listeners are a :class:`LiveHub` (pose/status events in the live ``/ws`` shapes) and a
 :class:`DroneScene` (the live drawing code). Playback hands the registry every message whose log
 time has come; a seek puts the latest status and pose in the registry and jumps the scene with
-:meth:`DroneScene.show_state` (trajectories up to t, the latest sweep, the map as it was at t).
+:meth:`DroneScene.show_state` (trajectories up to t, the latest sweep, the map as it was at
+t; right after opening, before the map timeline has got to t, the map built so far, completed
+by the first tick that finds it ready).
 Everything here runs on the asyncio loop; file reads go to a worker thread.
 """
 
@@ -44,6 +46,8 @@ class _Seek:
     tam_kept: npt.NDArray[np.float32]
     ro_kept: npt.NDArray[np.float32]
     map_odom: VoxelMap
+    map_complete: bool
+    """False while the map timeline has not got to the seek time yet (the map fills in)."""
 
 
 class ReplaySession:
@@ -61,6 +65,7 @@ class ReplaySession:
         self._remove_scene = self.registry.add_listener(scene.on_message)
         self.clock = ReplayClock(timeline.start_ns, timeline.end_ns)
         self._delivered_ns = timeline.start_ns - 1
+        self._map_pending = False
         self._lock = asyncio.Lock()
         self.lags_s: deque[float] = deque(maxlen=LAG_SAMPLES)
         self.clients = 0
@@ -77,6 +82,7 @@ class ReplaySession:
     async def tick(self) -> int:
         """Deliver the messages whose time has come; returns how many."""
         async with self._lock:
+            self._complete_map()
             now = time.monotonic()
             if not self.clock.playing:
                 self.scene.flush()
@@ -94,6 +100,12 @@ class ReplaySession:
                 self.clock.pause(now)
             self.scene.flush()
             return len(found)
+
+    def _complete_map(self) -> None:
+        """After a seek beyond the map builder: show the full map once it has got there."""
+        if self._map_pending and self.timeline.map_ready(self._delivered_ns):
+            self._map_pending = False
+            self.scene.replace_map(self.drone_id, self.timeline.map_at(self._delivered_ns))
 
     def _deliver(self, topic: str, log_ns: int, msg: Any) -> None:
         try:
@@ -120,6 +132,7 @@ class ReplaySession:
                 self.drone_id, pose, seek.tam_kept, seek.ro_kept, state.sweep_odom, seek.map_odom
             )
             self._delivered_ns = t_ns
+            self._map_pending = not seek.map_complete
             # Playing resumes from here, not from when the seek started.
             self.clock.seek(t_ns, time.monotonic())
             return t_ns
@@ -132,13 +145,15 @@ class ReplaySession:
             pose_log_ns = int(timeline.pose.log_ns[state.pose_index])
             for _, _, msg in timeline.messages(pose_log_ns - 1, pose_log_ns, (TOPIC_TAM_POSE,)):
                 pose_msg = msg
+        complete = timeline.map_ready(t_ns)
         return _Seek(
             state,
             pose_msg,
             pose_log_ns,
             timeline.pose.kept_until(t_ns),
             timeline.ro.kept_until(t_ns),
-            timeline.map_at(t_ns),
+            timeline.map_at(t_ns, wait=False),
+            complete,
         )
 
     async def apply(self, command: Command) -> None:

@@ -182,10 +182,17 @@ class FlightTimeline:
                 timeout_s,
             )
 
-    def map_at(self, t_ns: int) -> VoxelMap:
-        """The accumulated map as it was at ``t_ns`` (waits for the builder to get there)."""
+    def map_ready(self, t_ns: int) -> bool:
+        """Whether the map timeline already holds every sweep up to ``t_ns``."""
+        with self._map_changed:
+            return self._map_complete or self._map_done_ns >= self.clamp(t_ns)
+
+    def map_at(self, t_ns: int, wait: bool = True) -> VoxelMap:
+        """The accumulated map as it was at ``t_ns``; waits for the builder to get there unless
+        ``wait`` is false (then: the sweeps up to ``t_ns`` that it has added so far)."""
         t_ns = self.clamp(t_ns)
-        self.wait_map(t_ns)
+        if wait:
+            self.wait_map(t_ns)
         with self._map_changed:
             return self._map.map_at(t_ns)
 

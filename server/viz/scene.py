@@ -178,6 +178,12 @@ class DroneScene:
         self._last_trace_draw = 0.0
         self.flush()
 
+    def replace_map(self, drone_id: str, map_odom: VoxelMap) -> None:
+        """Replace the accumulated map of ``drone_id`` (a replay's map once it is known)."""
+        view = self._view(drone_id)
+        view.map = map_odom
+        self._draw_map(drone_id, view)
+
     # --- drawing -----------------------------------------------------------------------
     def flush(self) -> None:
         """Apply the latest pose of every drone; redraw trajectories at ``TRACE_RATE_HZ``."""

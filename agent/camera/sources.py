@@ -57,6 +57,11 @@ class CameraSource(Protocol):
         """Known intrinsics (sim), or None (folder: unknown until calibrated)."""
         ...
 
+    @property
+    def triggerable(self) -> bool:
+        """Whether a trigger makes it capture (sim: yes; folder: its SDK decides)."""
+        ...
+
     def poll(self, triggered: bool) -> list[Capture]:
         """New captures; ``triggered`` asks a triggerable source to capture one now."""
         ...
@@ -94,6 +99,10 @@ class SimCamera:
     def intrinsics(self) -> camera.PinholeIntrinsics:
         return self._intrinsics
 
+    @property
+    def triggerable(self) -> bool:
+        return True
+
     def T_odom_camera_true(self, stamp_ns: int) -> npt.NDArray[np.float64]:
         """The true camera pose at an epoch time."""
         t_s = self.simulator.to_s(stamp_ns)
@@ -116,6 +125,10 @@ class FolderCamera:
     @property
     def intrinsics(self) -> camera.PinholeIntrinsics | None:
         return None
+
+    @property
+    def triggerable(self) -> bool:
+        return False
 
     def __init__(
         self,

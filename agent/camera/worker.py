@@ -16,6 +16,7 @@ from collections import Counter
 from collections.abc import Callable
 
 from agent.camera.sources import CameraSource, Capture
+from agent.live.commands import CommandError
 from agent.worker import Worker
 from shared import camera, msgs
 
@@ -56,7 +57,9 @@ class CameraWorker(Worker):
 
     def command_trigger(self, _payload: bytes | None) -> bytes:
         """Handler of the ``cmd/camera/trigger`` queryable: queues a capture, replies JSON
-        ``{"queued": true, "next_sequence": n}``."""
+        ``{"queued": true, "next_sequence": n}``; refused for a source its SDK triggers."""
+        if not self.source.triggerable:
+            raise CommandError("this camera is triggered by its own SDK (folder source)")
         self.trigger()
         return json.dumps({"queued": True, "next_sequence": self.sequence}).encode()
 

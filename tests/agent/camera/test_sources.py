@@ -87,6 +87,7 @@ def test_parse_camera_source(tmp_path: Path, orbit_sim: HangarSimulator) -> None
 
 class _ListSource:
     intrinsics = None
+    triggerable = True
 
     def __init__(self) -> None:
         self.polls: list[bool] = []

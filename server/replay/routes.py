@@ -88,12 +88,15 @@ async def _send_events(websocket: WebSocket, session: ReplaySession, wake: async
     try:
         await websocket.send_json(snapshot)
         await websocket.send_json(session.clock_json())
+        was_playing = session.clock.playing
         while True:
             with contextlib.suppress(TimeoutError):
                 for event in await asyncio.wait_for(feed.next_batch(), timeout=CLOCK_EVENT_S):
                     await websocket.send_json(event)
-            if wake.is_set() or session.clock.playing:
+            playing = session.clock.playing
+            if wake.is_set() or playing or playing != was_playing:  # e.g. stopped at the end
                 wake.clear()
+                was_playing = playing
                 await websocket.send_json(session.clock_json())
     finally:
         session.hub.disconnect(feed)

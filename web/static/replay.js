@@ -143,7 +143,7 @@ function showClock() {
   slider.max = String(total);
   if (!dragging) slider.value = String(offset);
   el("replay-time").textContent = `${offset.toFixed(1)} / ${total.toFixed(1)} s`;
-  el("replay-play").innerHTML = replay.playing ? "&#x23F8;" : "&#x25B6;";
+  el("replay-play").innerHTML = replay.playing ? "&#x25AE;&#x25AE;" : "&#x25B6;";
   el("replay-play").dataset.playing = replay.playing ? "1" : "0";
   window.TAM.setReplayClock(replay.t);
 }

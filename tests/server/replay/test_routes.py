@@ -118,6 +118,17 @@ def test_play_advances_step_and_bad_commands(
     assert replay.lag_percentiles_ms()["p95"] < 1e4
 
 
+def test_playing_stops_at_the_end_and_says_so(client: TestClient) -> None:
+    session = _open(client, "f1")
+    with client.websocket_connect(session["ws_url"]) as ws:
+        ws.send_json({"cmd": "seek", "offset_s": DURATION_S - 1.0})
+        ws.send_json({"cmd": "speed", "value": 10})
+        ws.send_json({"cmd": "play"})
+        _until(ws, "replay", lambda ev: ev["playing"])
+        end = _until(ws, "replay", lambda ev: not ev["playing"])
+        assert end["t"] == pytest.approx(session["end"])
+
+
 def test_sessions_do_not_disturb_each_other_or_the_live_view(
     client: TestClient, flights: dict[str, WrittenFlight]
 ) -> None:

@@ -117,6 +117,7 @@ def test_gallery_frusta_and_zip_during_a_live_flight(
     frusta = server.app.state.image_frusta
     assert len(frusta.names) == N_IMAGES
 
+    page.screenshot(path=str(tmp_path / "gallery.png"))
     items.nth(1).click()
     expect(items.nth(1)).to_have_class("gallery-item selected")
 

@@ -1,7 +1,7 @@
 // TAM operator UI: the inspection-image gallery beside the 3D view. Plain JS, no build step.
 // Mounts into #gallery (an <aside id="gallery"> is created before #panel if the page has none)
 // and follows window "tam:mode" events {mode, flight, t}: live shows the newest recording
-// flight's images (polled), replay shows the replayed flight's and marks the image last taken
+// flight's images (polled, newest first), replay shows the replayed flight's and marks the image last taken
 // at or before the replay time. Each item: thumbnail, exposure time, camera position (odom) and
 // a quality badge. Clicking an item selects it ("open" shows the full image) (and dispatches "tam:image-select" {flight, name}).
 "use strict";
@@ -57,7 +57,7 @@
   function badge(tag) {
     const q = tag.quality;
     let detail = "";
-    if (q === "interpolated" && typeof tag.gap_s === "number") detail = ` ±${(tag.gap_s * 1000).toFixed(0)} ms`;
+    if (q === "interpolated" && typeof tag.gap_s === "number") detail = ` (gap ${(tag.gap_s * 1000).toFixed(0)} ms)`;
     if (q === "extrapolated" && typeof tag.extrapolated_s === "number") detail = ` +${tag.extrapolated_s.toFixed(2)} s`;
     const span = document.createElement("span");
     span.className = `gallery-badge badge-${q}`;
@@ -72,7 +72,8 @@
     if (names !== state.names) {
       state.names = names;
       list.textContent = "";
-      for (const image of state.images) {
+      const shown = state.mode === "live" ? [...state.images].reverse() : state.images;
+      for (const image of shown) {
         const li = document.createElement("li");
         li.className = "gallery-item";
         li.dataset.name = image.name;

@@ -25,9 +25,7 @@ def zenoh_session(app: FastAPI) -> Any:
     ingest = getattr(app.state, "ingest", None)
     if ingest is None:
         return None
-    session = getattr(ingest, "session", None)
-    # TODO(#7): drop the fallback once ZenohIngest exposes ``session``.
-    return session if session is not None else getattr(ingest, "_session", None)
+    return ingest.session
 
 
 def query_sync(

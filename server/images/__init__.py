@@ -69,10 +69,13 @@ def images_extension(app: FastAPI) -> None:
         scene = getattr(app_.state, "viz_scene", None)
         if scene is not None:  # live frusta in the 3D view
             frusta = ImageFrusta(
-                scene.server.scene, lambda r: store.thumbnail_path(r.flight, r.name)
+                scene.server.scene,
+                lambda r: store.thumbnail_path(r.flight, r.name),
+                lambda r: service.select(r.flight, r.name),  # frustum click → gallery
             )
             app_.state.image_frusta = frusta
             removers.append(service.add_listener(frusta.add))
+            service.add_selection_listener(frusta.select)
 
     async def stop(app_: FastAPI) -> None:
         del app_

@@ -66,14 +66,27 @@ class ImageFrusta:
         self._thumbnail_of = thumbnail_of
         self._on_select = on_select
         self._handles: dict[str, viser.CameraFrustumHandle] = {}
+        self.selected: str | None = None
+        """Scene key of the highlighted frustum."""
 
     @property
     def names(self) -> list[str]:
         return sorted(self._handles)
 
+    @staticmethod
+    def key(flight_id: str, name: str) -> str:
+        return f"{ROOT}/{flight_id}/{name.replace('.', '_')}"
+
+    def select(self, flight_id: str, name: str | None) -> None:
+        """Highlight one image's frustum (None: none)."""
+        key = None if name is None else self.key(flight_id, name)
+        for k, handle in self._handles.items():
+            handle.color = SELECTED_COLOUR if k == key else FRUSTUM_COLOUR
+        self.selected = key if key in self._handles else None
+
     def add(self, record: ImageRecord) -> None:
         """Draw (or redraw) one image's frustum; untagged images have none."""
-        key = f"{ROOT}/{record.flight}/{record.name.replace('.', '_')}"
+        key = self.key(record.flight, record.name)
         old = self._handles.pop(key, None)
         if old is not None:
             old.remove()
@@ -86,7 +99,7 @@ class ImageFrusta:
             fov=fov,
             aspect=aspect,
             scale=FRUSTUM_SCALE_M,
-            color=FRUSTUM_COLOUR,
+            color=SELECTED_COLOUR if key == self.selected else FRUSTUM_COLOUR,
             image=_load_rgb(self._thumbnail_of(record)),
             format="jpeg",
             wxyz=wxyz,
@@ -111,3 +124,4 @@ class ImageFrusta:
         for handle in self._handles.values():
             handle.remove()
         self._handles.clear()
+        self.selected = None

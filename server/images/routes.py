@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request, status
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.requests import HTTPConnection
@@ -55,7 +56,33 @@ def image_json(record: ImageRecord) -> dict[str, Any]:
 async def list_images(flight_id: str, service: ServiceDep, _: ViewerDep) -> dict[str, Any]:
     _flight(service, flight_id)
     records = await run_in_threadpool(service.store.records, flight_id)
-    return {"flight": flight_id, "images": [image_json(r) for r in records]}
+    return {
+        "flight": flight_id,
+        "images": [image_json(r) for r in records],
+        "selected": service.selection.get(flight_id),
+    }
+
+
+class Selection(BaseModel):
+    name: str = Field(max_length=200)
+
+
+@router.put("/{flight_id}/images/selection")
+async def select_image(
+    flight_id: str, body: Selection, service: ServiceDep, _: ViewerDep
+) -> dict[str, Any]:
+    """Select an image (its frustum is highlighted in the 3D view; the gallery follows a
+    frustum click the same way). View state shared by the viewers of the live scene, not data:
+    the viewer role suffices."""
+    _flight(service, flight_id)
+    try:
+        exists = service.store.record(flight_id, body.name) is not None
+    except ImagesError:
+        exists = False
+    if not exists:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such image")
+    service.select(flight_id, body.name)
+    return {"flight": flight_id, "selected": body.name}
 
 
 def _stored_file(service: ImageService, flight_id: str, name: str, thumb: bool) -> FileResponse:

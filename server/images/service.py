@@ -89,6 +89,10 @@ class ImageService:
         self.counters: Counter[str] = Counter()
         self._listeners: tuple[ImageListener, ...] = ()
         self._models: dict[str, tuple[camera.PinholeIntrinsics, npt.NDArray[np.float64]]] = {}
+        self.selection: dict[str, str] = {}
+        """The image selected in each flight (gallery click or frustum click): shared view state
+        of the 3D scene, not data."""
+        self._selection_listeners: tuple[Callable[[str, str], None], ...] = ()
         self._queue: queue.Queue[tuple[str, int, bytes] | None] = queue.Queue(QUEUE_SIZE)
         self._thread = threading.Thread(target=self._run, name="tam-images", daemon=True)
 
@@ -109,6 +113,18 @@ class ImageService:
             self._listeners = tuple(c for c in self._listeners if c is not callback)
 
         return remove
+
+    def select(self, flight_id: str, name: str) -> None:
+        """Select an image of a flight (the caller checked it exists); listeners redraw."""
+        self.selection[flight_id] = name
+        for callback in self._selection_listeners:
+            try:
+                callback(flight_id, name)
+            except Exception:
+                log.exception("selection listener failed")
+
+    def add_selection_listener(self, callback: Callable[[str, str], None]) -> None:
+        self._selection_listeners = (*self._selection_listeners, callback)
 
     def _notify(self, record: ImageRecord) -> None:
         for callback in self._listeners:

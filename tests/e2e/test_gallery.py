@@ -118,8 +118,19 @@ def test_gallery_frusta_and_zip_during_a_live_flight(
     assert len(frusta.names) == N_IMAGES
 
     page.screenshot(path=str(tmp_path / "gallery.png"))
-    items.nth(1).click()
+    items.nth(1).click()  # gallery → frustum
     expect(items.nth(1)).to_have_class("gallery-item selected")
+    flight_id = server.app.state.flights.active_flight(DRONE_ID)
+    second = items.nth(1).get_attribute("data-name")
+    assert second is not None
+    key = frusta.key(flight_id, second)
+    deadline = time.monotonic() + UI_TIMEOUT_MS / 1000
+    while frusta.selected != key and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert frusta.selected == key
+    first = items.nth(0).get_attribute("data-name")
+    server.app.state.images.select(flight_id, first)  # what a frustum click does
+    expect(items.nth(0)).to_have_class("gallery-item selected", timeout=UI_TIMEOUT_MS)
 
     with page.expect_download(timeout=UI_TIMEOUT_MS) as info:
         gallery.locator(".gallery-zip").click()
@@ -133,7 +144,6 @@ def test_gallery_frusta_and_zip_during_a_live_flight(
             assert row.quality == "interpolated"
             assert archive.read(f"images/{row.name}")[:3] == b"\xff\xd8\xff"
 
-    flight_id = server.app.state.flights.active_flight(DRONE_ID)
     first_t = rows[0].stamp_ns / 1e9 if rows[0].stamp_ns else 0.0
     page.evaluate(
         """([flight, t]) => window.dispatchEvent(new CustomEvent("tam:mode",

@@ -1,15 +1,19 @@
 // TAM operator UI: the inspection-image gallery beside the 3D view. Plain JS, no build step.
 // Mounts into #gallery (an <aside id="gallery"> is created before #panel if the page has none)
 // and follows window "tam:mode" events {mode, flight, t}: live shows the newest recording
-// flight's images (polled, newest first), replay shows the replayed flight's and marks the image last taken
-// at or before the replay time. Each item: thumbnail, exposure time, camera position (odom) and
-// a quality badge. Clicking an item selects it ("open" shows the full image) (and dispatches "tam:image-select" {flight, name}).
+// flight's images (polled, newest first); replay shows the replayed flight's and marks the image
+// last taken at or before the replay time. Each item: thumbnail, exposure time, camera position
+// (odom) and a quality badge ("open" shows the full image). Clicking an item selects it,
+// highlights its frustum in the 3D view (PUT .../images/selection) and dispatches window
+// "tam:image-select" {flight, name}; clicking a frustum selects the item (seen on the next poll).
 "use strict";
 
 (() => {
   const LIVE_POLL_MS = 2000;
   const FLIGHTS_POLL_MS = 3000;
-  const state = { mode: "live", flight: null, t: null, images: [], selected: null, names: "" };
+  const state = {
+    mode: "live", flight: null, t: null, images: [], selected: null, serverSelected: null, names: "",
+  };
   let root = null;
 
   function mount() {
@@ -135,6 +139,16 @@
     markSelected();
     if (byUser) {
       window.dispatchEvent(new CustomEvent("tam:image-select", { detail: { flight: state.flight, name } }));
+      if (state.flight) {
+        // highlights its frustum in the 3D view (shared view state)
+        fetch(`/api/flights/${encodeURIComponent(state.flight)}/images/selection`, {
+          method: "PUT",
+          credentials: "same-origin",
+          headers: { "Content-Type": "application/json" },
+          body: JSON.stringify({ name }),
+        }).catch(() => {});
+      }
+    } else {
       const li = root.querySelector(`.gallery-item[data-name="${CSS.escape(name)}"]`);
       if (li) li.scrollIntoView({ block: "nearest" });
     }
@@ -153,6 +167,10 @@
       const body = await r.json();
       state.images = body.images || [];
       render();
+      if (state.mode === "live" && body.selected && body.selected !== state.serverSelected) {
+        state.serverSelected = body.selected; // a frustum was clicked in the 3D view
+        select(body.selected, false);
+      }
     } catch (_err) {
       // the server is away: the banner says so; keep what is shown
     }

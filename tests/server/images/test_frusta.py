@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import viser
 
-from server.images.frusta import ImageFrusta
+from server.images.frusta import FRUSTUM_COLOUR, SELECTED_COLOUR, ImageFrusta
 from server.images.store import ImageRecord, ImageStore
 from shared import camera, se3, tagging
 from tests.server.conftest import free_port
@@ -69,3 +69,18 @@ def test_one_frustum_per_tagged_image_at_its_pose(
     assert frusta.names == ["/images/f1/bb_jpg"]
     frusta.clear()
     assert frusta.names == []
+
+
+def test_selection_highlights_one_frustum(server: viser.ViserServer, tmp_path: Path) -> None:
+    store = ImageStore(tmp_path)
+    records = [_stored(store, "a.jpg", se3.identity()), _stored(store, "bb.jpg", se3.identity())]
+    frusta = ImageFrusta(server.scene, lambda r: store.thumbnail_path(r.flight, r.name))
+    frusta.show(records)
+    frusta.select("f1", "bb.jpg")
+    colours = {k: tuple(h.color) for k, h in frusta._handles.items()}
+    assert colours["/images/f1/bb_jpg"] == SELECTED_COLOUR
+    assert colours["/images/f1/a_jpg"] == FRUSTUM_COLOUR
+    frusta.add(records[1])  # redrawn: stays highlighted
+    assert tuple(frusta._handles["/images/f1/bb_jpg"].color) == SELECTED_COLOUR
+    frusta.select("f1", None)
+    assert frusta.selected is None

@@ -107,17 +107,21 @@ def page() -> Iterator[Page]:
             browser.close()
 
 
-def _logged_poses(path: Path) -> list[tuple[int, tuple[float, float, float]]]:
-    """(log time, position) of every /tam/pose, read by the independent MCAP + ROS 2 reader,
-    which must decode every message of the log."""
+def _logged_poses(path: Path) -> tuple[int, list[tuple[int, tuple[float, float, float]]]]:
+    """The log's first log time (any topic: the replay's time 0) and (log time, position) of
+    every /tam/pose, read by the independent MCAP + ROS 2 reader, which must decode every
+    message of the log."""
     poses = []
+    first_ns: int | None = None
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, message, ros in reader.iter_decoded_messages():
+            first_ns = message.log_time if first_ns is None else min(first_ns, message.log_time)
             if channel.topic == TOPIC_TAM_POSE:
                 p = ros.pose.pose.position
                 poses.append((message.log_time, (p.x, p.y, p.z)))
-    return poses
+    assert first_ns is not None
+    return first_ns, poses
 
 
 def test_record_list_download_replay_and_seek(
@@ -133,14 +137,13 @@ def test_record_list_download_replay_and_seek(
         row.locator(".flight-download").click()
     log_path = tmp_path / "downloaded.mcap"
     download_info.value.save_as(log_path)
-    poses = _logged_poses(log_path)
+    start_ns, poses = _logged_poses(log_path)
     assert len(poses) >= FLIGHT_POSES_WANTED
 
     row.locator(".flight-replay").click()
     expect(page.locator("#mode")).to_have_text("replay", timeout=UI_TIMEOUT_MS)
     expect(page.locator("#viser")).to_have_attribute("src", re.compile(r"^/viser-replay/"))
-    start_ns, end_ns = poses[0][0], poses[-1][0]
-    middle_s = round((end_ns - start_ns) / 2 / NS_PER_S, 1)
+    middle_s = round((poses[-1][0] - start_ns) / 2 / NS_PER_S, 1)
     page.fill("#replay-seek", str(middle_s))
     page.click("#replay-seek-form button")
     expect(page.locator("#replay-time")).to_contain_text(f"{middle_s:.1f} /", timeout=UI_TIMEOUT_MS)

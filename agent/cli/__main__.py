@@ -2,4 +2,5 @@
 
 from agent.cli.main import run
 
-run()
+if __name__ == "__main__":  # not when a spawned child process re-imports the main module
+    run()

@@ -9,7 +9,9 @@ Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
 - ``calibration/preview``: the last sweep's polar data (ranges, beam angles, encoder angles,
   mount), so a page can re-project it with any candidate zero angle.
 - ``calibration/estimate``: payload ``{"method", "seconds"}`` starts an estimate over the last N s
-  of raw data in a background thread; no payload → the job's state and result.
+  of raw data; no payload → the job's state and result. The estimate (the motion method runs the
+  odometry several times) works in a separate, niced process, so it neither holds the GIL nor
+  competes at the flight loop's priority.
 
 Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value),
 ``conflict:`` (stale expected value, an estimate already running) or ``unavailable:`` (no sweep
@@ -19,14 +21,17 @@ after the new one is persisted, in one step.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
+import multiprocessing
 import os
 import tempfile
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -37,6 +42,7 @@ from agent.calibration import CHOICES, CalibrationError, estimate_zero_angle, wr
 from agent.calibration.buffer import DEFAULT_KEEP_S, RawRing
 from agent.live.commands import CommandError
 from agent.live.pipeline import SweepSnapshot
+from agent.offline.log_data import RawLogData
 from shared.timeutil import NS_PER_S
 
 logger = logging.getLogger(__name__)
@@ -47,6 +53,7 @@ MAX_TEXT = 80
 PREVIEW_BEAM_STRIDE = 3
 """Every 3rd beam (0.75°) of the last sweep goes to the preview: ~14 k points."""
 MIN_ESTIMATE_S = 5.0
+ESTIMATE_NICENESS = 10
 INVALID = "invalid: "
 CONFLICT = "conflict: "
 UNAVAILABLE = "unavailable: "
@@ -297,7 +304,9 @@ class AgentCalibration:
         error: str | None = None
         try:
             data = self.ring.data(seconds, self.zero_angle_rad)
-            result = estimate_zero_angle(data, method).to_json()
+            spawn = multiprocessing.get_context("spawn")  # no fork of a threaded process
+            with ProcessPoolExecutor(max_workers=1, mp_context=spawn) as pool:
+                result = pool.submit(estimate_in_child, data, method).result()
         except CalibrationError as exc:
             error = str(exc)
         except Exception as exc:  # the flight goes on
@@ -306,6 +315,13 @@ class AgentCalibration:
         with self._lock:
             self._job = {**self._job, "state": "failed" if error else "done",
                          "result": result, "error": error, "finished_at": time.time()}  # fmt: skip
+
+
+def estimate_in_child(data: RawLogData, method: str) -> dict[str, Any]:
+    """The estimate as JSON, run in the estimator process at a lower priority."""
+    with contextlib.suppress(OSError):  # not allowed: run at the normal priority
+        os.nice(ESTIMATE_NICENESS)
+    return estimate_zero_angle(data, method).to_json()
 
 
 def preview_json(sweep: SweepSnapshot, zero_angle_in_force_rad: float) -> dict[str, Any]:

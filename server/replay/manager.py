@@ -49,7 +49,7 @@ class ReplayManager:
         self._idle_timeout_s = idle_timeout_s
         self._sessions: dict[str, ReplaySession] = {}
         self._tasks: dict[str, asyncio.Task[None]] = {}
-        self._timelines: dict[Path, FlightTimeline] = {}
+        self._timelines: dict[tuple[Path, int, int], FlightTimeline] = {}
         self._reaper: asyncio.Task[None] | None = None
 
     @property
@@ -77,10 +77,16 @@ class ReplayManager:
         return session
 
     async def _timeline(self, path: Path) -> FlightTimeline:
-        timeline = self._timelines.get(path)
+        """The open timeline of this file (same path, size and mtime), or a new one."""
+        try:
+            stat = path.stat()
+        except OSError as exc:
+            raise ReplayError(f"flight log {path.name} cannot be read: {exc.strerror}") from None
+        key = (path, stat.st_size, stat.st_mtime_ns)
+        timeline = self._timelines.get(key)
         if timeline is None:
             timeline = await asyncio.to_thread(FlightTimeline, path)
-            self._timelines[path] = timeline
+            self._timelines[key] = timeline
         return timeline
 
     def get(self, session_id: str) -> ReplaySession:
@@ -100,11 +106,11 @@ class ReplayManager:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
         await asyncio.to_thread(session.close)
-        path = session.timeline.path
-        if not any(s.timeline.path == path for s in self._sessions.values()):
-            timeline = self._timelines.pop(path, None)
-            if timeline is not None:
-                timeline.close()
+        if not any(s.timeline is session.timeline for s in self._sessions.values()):
+            for key, timeline in list(self._timelines.items()):
+                if timeline is session.timeline:
+                    del self._timelines[key]
+            await asyncio.to_thread(session.timeline.close)
         log.info("replay %s closed", session_id)
 
     async def close_all(self) -> None:

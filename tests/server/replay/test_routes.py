@@ -146,6 +146,11 @@ def test_sessions_do_not_disturb_each_other_or_the_live_view(
     assert manager.get(c["session"]).scene.drone_ids == ["d2"]
     assert client.app.state.registry.snapshot() == []  # type: ignore[attr-defined]
     assert client.get("/api/drones").json() == []
+    # Closing one replay of a flight leaves the other replay of it working.
+    assert client.delete(f"/api/replay/{a['session']}").status_code == 204
+    with client.websocket_connect(b["ws_url"]) as ws:
+        ws.send_json({"cmd": "seek", "offset_s": 5.0})
+        _until(ws, "replay", lambda ev: ev["t"] > b["start"] + 4.9)
 
 
 def test_close_and_unknown_ids_are_404(client: TestClient) -> None:

@@ -68,12 +68,6 @@ def test_eval_rejects_non_positive_delta(tmp_path: Path) -> None:
     _assert_one_line_error(done, "--delta")
 
 
-@pytest.mark.parametrize("command", ["calibrate"])
-def test_commands_not_built_yet_say_so(command: str) -> None:
-    args = [command] + (["x.mcap"] if command == "calibrate" else [])
-    _assert_one_line_error(run_tam(*args), "not available yet", "issue #")
-
-
 @pytest.mark.parametrize(
     "command", ["demo", "sim", "agent", "server", "process", "eval", "calibrate", "emulate", "dump"]
 )

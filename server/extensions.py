@@ -10,10 +10,18 @@ from server.app import Extension
 
 
 def default_extensions() -> list[Extension]:
-    """The 3D view, the flight library (recording, downloads), replay and laser calibration."""
+    """The 3D view, the flight library (recording, downloads), inspection images (after the
+    library and the view they record into and draw on), replay and laser calibration."""
     from server.calibration import calibration_extension
     from server.flights import flights_extension
+    from server.images import images_extension
     from server.replay import replay_extension
     from server.viz import viz_extension
 
-    return [viz_extension, flights_extension, replay_extension, calibration_extension]
+    return [
+        viz_extension,
+        flights_extension,
+        images_extension,
+        replay_extension,
+        calibration_extension,
+    ]

@@ -68,6 +68,8 @@ class ServerSettings(BaseSettings):
     web_dir: Path = Field(default_factory=default_web_dir)
     min_free_mb: int = Field(default=DEFAULT_MIN_FREE_MB, ge=0)
     """Free-space floor (MB, 10^6 bytes) below which no new flight recording starts."""
+    max_upload_mb: float = Field(default=50.0, gt=0)
+    """Largest inspection image upload (MB, 10^6 bytes); larger ones get HTTP 413."""
     operator_password_generated: bool = False
     """True when ``dev`` generated the operator password (the CLI then prints it)."""
 

@@ -12,6 +12,7 @@ TOPIC_CAMERA = "/camera/image/compressed"
 TOPIC_TAM_POSE = "/tam/pose"
 TOPIC_TAM_SWEEP = "/tam/sweep"
 TOPIC_TAM_STATUS = "/tam/status"
+TOPIC_IMAGE_TAG = "/tam/image_tag"
 
 TOPIC_TYPES: dict[str, str] = {
     TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
@@ -24,5 +25,6 @@ TOPIC_TYPES: dict[str, str] = {
     TOPIC_TAM_POSE: "nav_msgs/msg/Odometry",
     TOPIC_TAM_SWEEP: "sensor_msgs/msg/PointCloud2",
     TOPIC_TAM_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+    TOPIC_IMAGE_TAG: "std_msgs/msg/String",
 }
 """ROS 2 type of every topic (DESIGN §4); Zenoh payloads on ``tam/<id>/<topic>`` are its CDR."""

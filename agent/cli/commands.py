@@ -139,6 +139,7 @@ def agent(args: argparse.Namespace) -> int:
         zenoh_connect=args.zenoh_connect,
         record_dir=Path(args.record_dir) if args.record_dir else None,
         calibration_file=_calibration_file(args),
+        camera=args.camera,
     )
 
 
@@ -199,7 +200,7 @@ def demo(args: argparse.Namespace) -> int:
     endpoint = args.zenoh or DEFAULT_ENDPOINT
     child = subprocess.Popen(
         [sys.executable, "-m", "agent.cli", "agent", "--sim", "--drone-id", "d1",
-         "--scenario", args.scenario, "--zenoh-connect", endpoint],
+         "--scenario", args.scenario, "--zenoh-connect", endpoint, "--camera", "sim"],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
     )  # fmt: skip
@@ -225,8 +226,6 @@ def _agent_on_drivers(args: argparse.Namespace) -> int:
 
     if not (args.lidar and args.motor):
         raise UsageError("give --sim, or the real sensors: --lidar DEV --motor DEV [--fc SRC]")
-    if args.camera:
-        raise UsageError("--camera is not available yet (issue #8)")
     source = DriverSource(args.lidar, args.motor, args.fc or "udp:127.0.0.1:14550",
                           zero_angle_rad=args.zero_angle)  # fmt: skip
     return run_agent(
@@ -235,6 +234,7 @@ def _agent_on_drivers(args: argparse.Namespace) -> int:
         args.zenoh_connect,
         Path(args.record_dir) if args.record_dir else None,
         calibration_file=_calibration_file(args),
+        camera=args.camera,
     )
 
 

@@ -76,7 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="flight controller: udp:HOST:PORT (default "
         "udp:127.0.0.1:14550) or tcp:HOST:PORT, MAVLink",
     )
-    p.add_argument("--camera", metavar="SRC", help="camera source (issue #8)")
+    p.add_argument(
+        "--camera",
+        metavar="SRC",
+        help="inspection camera: sim (renders the simulated hangar, one capture every 10 s) or "
+        "folder:PATH (new JPEGs dropped there by a camera SDK; exposure time from EXIF)",
+    )
     p.add_argument("--scenario", default="orbit", help="with --sim: the flight, looped")
     p.add_argument("--seed", type=int, default=0, help="with --sim: random seed")
     p.add_argument("--drone-id", default="d1", help="drone id in Zenoh keys (default d1)")

@@ -61,6 +61,8 @@ class LiveAgent:
         self.config = config or TamConfig()
         self.monitor = SensorMonitor()
         self.publisher = ZenohPublisher(self.drone_id, connect)
+        self.camera_model: dict[str, str] | None = None
+        """The attached camera's model (``shared.camera.camera_metadata``), for ``cmd/info``."""
         self.calibration = AgentCalibration(
             self.drone_id, source.zero_angle_rad, source.calibration_source, calibration_file
         )
@@ -71,6 +73,7 @@ class LiveAgent:
                 lambda: self.calibration.zero_angle_rad,
                 lambda: self.calibration.source,
                 self.config.to_yaml(),
+                lambda: self.camera_model,
             ),
         )
         self.pipeline = LivePipeline(
@@ -218,6 +221,7 @@ def run_agent_sim(
     record_dir: Path | None = DEFAULT_RECORD_DIR,
     config: TamConfig | None = None,
     calibration_file: Path | None = None,
+    camera: str | None = None,
 ) -> int:
     """``tam agent --sim``: the simulated drone, looping ``scenario``, until SIGINT/SIGTERM."""
     try:
@@ -225,7 +229,7 @@ def run_agent_sim(
     except (SimError, LiveError) as exc:
         logger.error("%s", exc)
         return 2
-    return run_agent(source, drone_id, zenoh_connect, record_dir, config, calibration_file)
+    return run_agent(source, drone_id, zenoh_connect, record_dir, config, calibration_file, camera)
 
 
 def run_agent(
@@ -235,11 +239,20 @@ def run_agent(
     record_dir: Path | None = DEFAULT_RECORD_DIR,
     config: TamConfig | None = None,
     calibration_file: Path | None = None,
+    camera: str | None = None,
 ) -> int:
-    """Run the agent on ``source`` until SIGINT/SIGTERM (or the source ends)."""
+    """Run the agent on ``source`` until SIGINT/SIGTERM (or the source ends); ``camera`` is a
+    camera source spec (``sim`` or ``folder:PATH``, see :mod:`agent.camera`)."""
+    from agent.camera import CameraSourceError
+    from agent.camera.wiring import attach_camera, camera_info
+
+    worker = None
     try:
         agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config, calibration_file)
-    except LiveError as exc:
+        if camera:
+            worker = attach_camera(agent, camera)
+            agent.camera_model = camera_info(worker)
+    except (LiveError, CameraSourceError) as exc:
         logger.error("%s", exc)
         return 2
 
@@ -249,8 +262,12 @@ def run_agent(
 
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if worker is not None:
+            worker.start()
         agent.run()
     finally:
+        if worker is not None:
+            worker.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
     if agent.recorder is not None:

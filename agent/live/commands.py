@@ -7,7 +7,8 @@ error whose payload is the message (UTF-8); any other exception is logged, count
 threads: handlers must be thread-safe and quick (seconds at most).
 
 The agent always serves ``cmd/info`` (:func:`info_handler`): JSON
-``{"drone_id", "zero_angle_rad", "calibration_source", "config_yaml", "version"}``.
+``{"drone_id", "zero_angle_rad", "calibration_source", "config_yaml", "version", "camera"}``
+(``camera``: the camera model as :func:`shared.camera.camera_metadata` strings, or null).
 """
 
 from __future__ import annotations
@@ -90,6 +91,7 @@ def info_handler(
     zero_angle_rad: Callable[[], float],
     calibration_source: Callable[[], str],
     config_yaml: str,
+    camera: Callable[[], dict[str, str] | None] = lambda: None,
 ) -> CommandHandler:
     """The ``cmd/info`` handler; the calibration is read when asked (it may change in flight)."""
     version = agent_version()
@@ -102,6 +104,7 @@ def info_handler(
             "calibration_source": calibration_source(),
             "config_yaml": config_yaml,
             "version": version,
+            "camera": camera(),
         }
         return json.dumps(info).encode("utf-8")
 

@@ -21,7 +21,13 @@ from agent.odometry.tracker import SweepResult
 from shared import conversions as conv
 from shared import keys, msgs
 from shared.pointcloud import xyz_pointcloud2
-from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_TAM_POSE, TOPIC_TAM_STATUS, TOPIC_TAM_SWEEP
+from shared.topics import (
+    TOPIC_CAMERA,
+    TOPIC_FC_ODOMETRY,
+    TOPIC_TAM_POSE,
+    TOPIC_TAM_STATUS,
+    TOPIC_TAM_SWEEP,
+)
 from shared.zenoh_config import client_config
 
 logger = logging.getLogger(__name__)
@@ -34,7 +40,13 @@ DECIMATION_TOLERANCE_NS = 5_000_000
 """Half an RO period: a sample this early still counts as due."""
 CONNECT_ATTEMPT_MS = 1000
 """Each open attempt gives up after this; attempts repeat until :meth:`close`."""
-PUBLISHED_TOPICS = (TOPIC_TAM_POSE, TOPIC_TAM_SWEEP, TOPIC_TAM_STATUS, TOPIC_FC_ODOMETRY)
+PUBLISHED_TOPICS = (
+    TOPIC_TAM_POSE,
+    TOPIC_TAM_SWEEP,
+    TOPIC_TAM_STATUS,
+    TOPIC_FC_ODOMETRY,
+    TOPIC_CAMERA,
+)
 
 
 @dataclass

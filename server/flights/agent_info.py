@@ -1,5 +1,5 @@
 """Ask a drone's agent for its configuration (``cmd/info``, DESIGN §5) over the server's Zenoh
-session, as flight metadata records ``calibration`` and ``agent``."""
+session, as flight metadata records ``calibration``, ``agent`` and (with a camera) ``camera``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from typing import Any
 
 from agent.rawlog import calibration_metadata
 from server.flights.stats import AGENT_METADATA, CALIBRATION_METADATA
+from shared import camera
 from shared.keys import command_key
 
 log = logging.getLogger(__name__)
@@ -47,4 +48,12 @@ def info_records(info: dict[str, Any]) -> dict[str, dict[str, str]]:
     records[AGENT_METADATA] = {
         key: str(info[key]) for key in ("drone_id", "version", "config_yaml") if key in info
     }
+    model = info.get(camera.CAMERA_METADATA)
+    if isinstance(model, dict):
+        try:
+            camera.parse_camera_metadata(model)
+        except camera.CameraError as exc:
+            log.warning("unusable camera model in cmd/info: %s", exc)
+        else:
+            records[camera.CAMERA_METADATA] = {str(k): str(v) for k, v in model.items()}
     return records

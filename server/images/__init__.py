@@ -5,7 +5,7 @@ Use: ``create_app(settings, extensions=[flights_extension, viz_extension, images
 extension sets ``app.state.images`` (an :class:`ImageService`), adds the routes of
 :mod:`server.images.routes`, listens to the registry's raw payloads (every pose, every
 image) and stores under ``<data_dir>/images/<flight_id>/``. Upload size limit:
-``settings.max_upload_mb`` if the settings have it, else :data:`DEFAULT_MAX_UPLOAD_MB`.
+``settings.max_upload_mb`` (``TAM_MAX_UPLOAD_MB``, default 50).
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from server.images.service import TOPIC_IMAGE_TAG, ImageService
 from server.images.store import IMAGES_DIR_NAME, ImageRecord, ImageStore
 
 __all__ = [
-    "DEFAULT_MAX_UPLOAD_MB",
     "TOPIC_IMAGE_TAG",
     "ImageFrusta",
     "ImageRecord",
@@ -35,7 +34,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DEFAULT_MAX_UPLOAD_MB = 50
 """Uploads above this are refused with 413 (a 60 MB file is)."""
 MB = 1_000_000
 
@@ -46,9 +44,7 @@ def images_extension(app: FastAPI) -> None:
 
     settings = app.state.settings
     store = ImageStore(settings.data_dir / IMAGES_DIR_NAME)
-    app.state.images_max_upload_bytes = int(
-        getattr(settings, "max_upload_mb", DEFAULT_MAX_UPLOAD_MB) * MB
-    )
+    app.state.images_max_upload_bytes = int(settings.max_upload_mb * MB)
     registry = app.state.registry
 
     def is_online(drone_id: str) -> bool:

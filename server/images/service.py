@@ -30,13 +30,12 @@ from server.images.poses import PoseHistory
 from server.images.store import ImageRecord, ImageStore, safe_name
 from server.inspection import ExportImage, ZipEntry
 from shared import camera, msgs, se3, tagging
-from shared.topics import TOPIC_CAMERA, TOPIC_TAM_POSE, TOPIC_TYPES
+from shared.topics import TOPIC_CAMERA, TOPIC_IMAGE_TAG, TOPIC_TAM_POSE, TOPIC_TYPES
 
 log = logging.getLogger(__name__)
 
-TOPIC_IMAGE_TAG = "/tam/image_tag"
 TOPIC_TYPE_CAMERA = TOPIC_TYPES[TOPIC_CAMERA]
-IMAGE_TAG_TYPE = "std_msgs/msg/String"
+IMAGE_TAG_TYPE = TOPIC_TYPES[TOPIC_IMAGE_TAG]
 POSE_WAIT_S = 1.0
 """A live image waits this long for a pose after its exposure before it is tagged anyway."""
 QUEUE_SIZE = 64

@@ -93,7 +93,7 @@ def test_type_names() -> None:
     assert msgs.type_name(msgs.Odometry()) == "nav_msgs/msg/Odometry"
     assert msgs.type_name("tf2_msgs/TFMessage") == "tf2_msgs/msg/TFMessage"
     with pytest.raises(msgs.UnknownMessageTypeError):
-        msgs.type_name("std_msgs/msg/String")
+        msgs.type_name("std_msgs/msg/Float64MultiArray")
 
 
 def test_schema_text_lists_each_dependency_once() -> None:

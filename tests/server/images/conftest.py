@@ -69,7 +69,7 @@ def login_operator(client: TestClient) -> None:
     assert client.post("/api/login", json={"password": OPERATOR_PASSWORD}).status_code == 200
 
 
-def app_client(tmp_path: Path, endpoint: str, max_upload_mb: float | None = None) -> TestClient:
+def app_client(tmp_path: Path, endpoint: str, max_upload_mb: float = 50.0) -> TestClient:
     settings = load_settings(
         dev=True,
         operator_password=OPERATOR_PASSWORD,
@@ -79,11 +79,9 @@ def app_client(tmp_path: Path, endpoint: str, max_upload_mb: float | None = None
         data_dir=tmp_path / "data",
         web_dir=tmp_path / "web",
         min_free_mb=0,
+        max_upload_mb=max_upload_mb,
     )
-    app = create_app(settings, [flights_extension, images_extension])
-    if max_upload_mb is not None:
-        app.state.images_max_upload_bytes = int(max_upload_mb * 1_000_000)
-    return TestClient(app)
+    return TestClient(create_app(settings, [flights_extension, images_extension]))
 
 
 @pytest.fixture

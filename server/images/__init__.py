@@ -72,6 +72,17 @@ def images_extension(app: FastAPI) -> None:
             app_.state.image_frusta = frusta
             removers.append(service.add_listener(frusta.add))
             service.add_selection_listener(frusta.select)
+        replay = getattr(app_.state, "replay", None)
+        if replay is not None:  # a replayed flight shows its images' frusta too
+
+            def draw_flight_frusta(flight_id: str, replay_scene: Any) -> None:
+                frusta = ImageFrusta(
+                    replay_scene.server.scene, lambda r: store.thumbnail_path(r.flight, r.name)
+                )
+                for record in store.records(flight_id):
+                    frusta.add(record)
+
+            replay.add_scene_decorator(draw_flight_frusta)
 
     async def stop(app_: FastAPI) -> None:
         del app_

@@ -30,6 +30,9 @@ TICK_S = 0.05
 REAP_PERIOD_S = 5.0
 SESSION_TOKEN_BYTES = 12
 
+SceneDecorator = Callable[[str, DroneScene], None]
+"""``decorate(flight_id, scene)``: adds to a new replay scene (see ``add_scene_decorator``)."""
+
 
 class TooManySessions(ReplayError):
     """:data:`MAX_SESSIONS` replays are already open."""
@@ -51,6 +54,12 @@ class ReplayManager:
         self._tasks: dict[str, asyncio.Task[None]] = {}
         self._timelines: dict[tuple[Path, int, int], FlightTimeline] = {}
         self._reaper: asyncio.Task[None] | None = None
+        self._decorators: list[SceneDecorator] = []
+
+    def add_scene_decorator(self, decorate: SceneDecorator) -> None:
+        """``decorate(flight_id, scene)`` runs on every new session's scene (e.g. the images'
+        frusta); its errors are logged and the replay goes on without it."""
+        self._decorators.append(decorate)
 
     @property
     def sessions(self) -> list[ReplaySession]:
@@ -64,6 +73,11 @@ class ReplayManager:
             raise TooManySessions(f"{self._max_sessions} replays already open; close one")
         timeline = await self._timeline(path)
         scene = await asyncio.to_thread(DroneScene)
+        for decorate in self._decorators:
+            try:
+                await asyncio.to_thread(decorate, flight_id, scene)
+            except Exception:
+                log.exception("decorating the replay scene of %s failed", flight_id)
         session_id = secrets.token_urlsafe(SESSION_TOKEN_BYTES)
         session = ReplaySession(session_id, flight_id, timeline, scene)
         self._sessions[session_id] = session

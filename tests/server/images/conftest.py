@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from agent.camera.exif import exif_bytes
-from server.app import create_app
+from server.app import Extension, create_app
 from server.flights import flights_extension
 from server.images import images_extension
 from server.settings import load_settings
@@ -69,7 +69,9 @@ def login_operator(client: TestClient) -> None:
     assert client.post("/api/login", json={"password": OPERATOR_PASSWORD}).status_code == 200
 
 
-def app_client(tmp_path: Path, endpoint: str, max_upload_mb: float = 50.0) -> TestClient:
+def app_client(
+    tmp_path: Path, endpoint: str, max_upload_mb: float = 50.0, extra: tuple[Extension, ...] = ()
+) -> TestClient:
     settings = load_settings(
         dev=True,
         operator_password=OPERATOR_PASSWORD,
@@ -81,7 +83,7 @@ def app_client(tmp_path: Path, endpoint: str, max_upload_mb: float = 50.0) -> Te
         min_free_mb=0,
         max_upload_mb=max_upload_mb,
     )
-    return TestClient(create_app(settings, [flights_extension, images_extension]))
+    return TestClient(create_app(settings, [flights_extension, images_extension, *extra]))
 
 
 @pytest.fixture

@@ -88,6 +88,19 @@ class MotionConfig(_Section):
     still_rotation_rad: float = Field(0.002, description="sweep rotation below: standing still")
 
 
+class LevelingConfig(_Section):
+    """The floor seen by the first sweep (agent/odometry/leveling.py)."""
+
+    enabled: bool = Field(True, description="level the start on the floor (assumes a level floor)")
+    min_height_m: float = Field(0.3, description="floor points lie this far below the drone")
+    max_radius_m: float = Field(15.0, description="floor points within this horizontal distance")
+    min_points: int = Field(300, description="fewer floor points: FC attitude kept")
+    max_tilt_deg: float = Field(3.0, description="floor normal farther from FC's up: not a floor")
+    max_rms_m: float = Field(0.03, description="rougher floor fit: FC attitude kept")
+    floor_constraint: bool = Field(True, description="match later sweeps to that floor too")
+    floor_band_m: float = Field(0.15, description="points this close to the floor plane match it")
+
+
 class TamConfig(_Section):
     """Everything registration, odometry and mapping read."""
 
@@ -95,6 +108,7 @@ class TamConfig(_Section):
     matching: MatchingConfig = MatchingConfig()
     mapping: MappingConfig = MappingConfig()
     motion: MotionConfig = MotionConfig()
+    leveling: LevelingConfig = LevelingConfig()
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.model_dump(), sort_keys=False)

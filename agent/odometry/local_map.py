@@ -9,6 +9,7 @@ snaps to what it saw there before and drift stays bounded. Memory is bounded by
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +17,7 @@ import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 from agent.odometry.config import MappingConfig
-from agent.odometry.correspondences import Geometry
+from agent.odometry.correspondences import Geometry, PlaneTarget
 from agent.odometry.organized import OrganizedCloud
 
 FloatArray = npt.NDArray[np.float64]
@@ -32,7 +33,7 @@ class Keyframe:
 class MultiPlaneTarget:
     """Plane correspondences from several organized clouds at once (one row per cloud match)."""
 
-    def __init__(self, clouds: list[OrganizedCloud]) -> None:
+    def __init__(self, clouds: Sequence[PlaneTarget]) -> None:
         self.clouds = clouds
 
     def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:

@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from agent.lidar.sweeps import Sweep
 from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
+from agent.odometry.leveling import FloorPlane, fit_floor, leveling_correction
 from agent.odometry.local_map import Keyframe, KeyframeMap, MultiPlaneTarget
 from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
 from agent.odometry.organized import OrganizedCloud
@@ -100,13 +101,19 @@ class LidarOdometry:
     """Voxel size of the corrected sweep cloud returned with each result (None: no cloud)."""
     _previous: Keyframe | None = None
     _map: KeyframeMap | None = None
+    _C_initial: FloatArray | None = None
+    """The first sweep's correction: leveling on the floor (identity if none was found)."""
+    _floor: FloorPlane | None = None
+    """The floor found by the first sweep, in the corrected frame (a plane target from then on)."""
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
 
     @property
     def C_latest(self) -> FloatArray:
-        return self.corrections[-1].C_end if self.corrections else np.eye(4)
+        if self.corrections:
+            return self.corrections[-1].C_end
+        return self._C_initial if self._C_initial is not None else np.eye(4)
 
     def ready_for(self, sweep: Sweep) -> bool:
         """RO must cover the sweep's last beam before it can be processed."""
@@ -116,6 +123,8 @@ class LidarOdometry:
         started = time.perf_counter()
         cfg = self.config
         feats = _features(sweep, cfg)
+        if not self.corrections and self._C_initial is None:
+            self._C_initial = self._initial_correction(sweep)
         C_start = self.C_latest
         # The correction is estimated at a knot in the middle of the sweep, where every direction
         # is seen by some scan plane, and is linear between knots (extrapolated past the last).
@@ -150,7 +159,9 @@ class LidarOdometry:
                 c_src,
                 s_src,
                 TargetCloud(np.concatenate([f.corners for f in frames])),
-                MultiPlaneTarget([f.surfaces for f in frames]),
+                MultiPlaneTarget(
+                    [f.surfaces for f in frames] + ([self._floor] if self._floor else [])
+                ),
                 pivot,
                 cfg.matching,
             )
@@ -197,6 +208,23 @@ class LidarOdometry:
         )
         return SweepResult(sweep.index, correction, T_end_final, cloud_odom, health)
 
+    def _initial_correction(self, sweep: Sweep) -> FloatArray:
+        """Level the frame on the floor under the first sweep and keep that floor as a target
+        (identity, and no floor, if both are off or no floor is found)."""
+        cfg = self.config.leveling
+        if not (cfg.enabled or cfg.floor_constraint):
+            return np.eye(4)
+        pts = sweep.points_base.reshape(-1, 3)
+        valid = np.flatnonzero(np.isfinite(sweep.ranges_m).reshape(-1))
+        points_odom = SweepPoses(sweep, self.ro.at).transform(valid, pts[valid])
+        drone_xyz = self.ro.at((sweep.t0_ns + sweep.t1_ns) // 2)[0][:3, 3]
+        floor = fit_floor(points_odom, drone_xyz, cfg)
+        if floor is None:
+            return np.eye(4)
+        C = leveling_correction(floor.normal, drone_xyz) if cfg.enabled else np.eye(4)
+        self._floor = floor.moved(C) if cfg.floor_constraint else None
+        return C
+
     def corrected_poses(self, stamps_ns: npt.ArrayLike) -> FloatArray:
         """Corrected ``T_odom_base`` at RO-covered times: within a processed sweep its own motion
         model, after it the latest correction applied to RO (poses at RO's rate)."""
@@ -209,7 +237,8 @@ class LidarOdometry:
         which = np.searchsorted(starts, t, side="right") - 1
         for k in np.unique(which):  # loop over sweeps, not points
             sel = which == k
-            if k < 0:
+            if k < 0:  # before the first sweep: RO with the first sweep's leveling
+                out[sel] = self.corrections[0].C_start @ T_ro[sel]
                 continue
             c = self.corrections[int(k)]
             out[sel] = c.corrections_at(t[sel]) @ T_ro[sel]

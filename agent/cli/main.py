@@ -8,24 +8,15 @@ import sys
 from collections.abc import Callable, Sequence
 
 from agent.cli import commands
-from agent.sim.scenarios import DEFAULT_ZERO_ANGLE_RAD
 from shared.errors import TamError
 
 EXIT_USER_ERROR = 2
-EXIT_NOT_AVAILABLE = 3
+DRIVER_ZERO_ANGLE_RAD = 0.0375
+"""``tam agent --zero-angle`` default: the emulators' (the simulator's) true zero angle; kept
+here, not imported from ``agent.sim``, so that ``tam`` starts without loading the simulator
+(a test checks they agree)."""
 
 Handler = Callable[[argparse.Namespace], int]
-
-
-class NotAvailableYet(TamError):
-    """A subcommand of the contract that this version does not implement yet."""
-
-
-def _not_available(issue: int) -> Handler:
-    def handler(args: argparse.Namespace) -> int:
-        raise NotAvailableYet(f"not available yet (tracked in issue #{issue})")
-
-    return handler
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,9 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--zero-angle",
         type=float,
-        default=DEFAULT_ZERO_ANGLE_RAD,
-        help="with real sensors: laser zero angle, rad (default: the simulator's; issue #7 "
-        "calibrates it)",
+        default=DRIVER_ZERO_ANGLE_RAD,
+        help="with real sensors: laser zero angle, rad, until a calibration is applied (default: "
+        "the emulators'; see tam calibrate and the /calibration page)",
     )
     p.set_defaults(handler=commands.agent)
 
@@ -188,9 +179,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         code = int(args.handler(args))
-    except NotAvailableYet as exc:
-        print(f"tam {args.command}: {exc}", file=sys.stderr)
-        return EXIT_NOT_AVAILABLE
     except TamError as exc:
         print(f"tam {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

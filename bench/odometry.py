@@ -121,7 +121,7 @@ def _kiss(
     return PoseSeries(np.asarray(stamps, dtype=np.int64), np.stack(poses)), statistics.median(times)
 
 
-def run_one(raw: Path, scenario: str, seed: int) -> list[Row]:
+def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
     data = load_raw_log(raw)
     rows = [Row("RO", scenario, seed, *_errors(data, data.ro), float("nan"))]
     for name, config in (
@@ -132,6 +132,8 @@ def run_one(raw: Path, scenario: str, seed: int) -> list[Row]:
         rows.append(
             Row(name, scenario, seed, *_errors(data, result.trajectory), result.ms_per_sweep)
         )
+    if not kiss:
+        return rows
     frames = _deskewed_frames(data, _sweeps(data))
     for name, prior in (("KISS-ICP", False), ("KISS-ICP + RO prior", True)):
         traj, ms = _kiss(data, frames, prior)
@@ -182,6 +184,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("bench/results/odometry.md"))
     parser.add_argument("--core", type=int, default=0, help="CPU core to pin to")
     parser.add_argument("--no-e2e", action="store_true", help="skip the end-to-end timing")
+    parser.add_argument("--no-kiss", action="store_true", help="skip KISS-ICP (minutes per run)")
+    parser.add_argument(
+        "--logs", type=Path, help="keep the simulated logs here and reuse them (default: temporary)"
+    )
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {args.core})
@@ -190,11 +196,13 @@ def main() -> None:
         tmp = Path(tmp_name)
         for scenario in args.scenarios:
             for seed in args.seeds:
-                raw = tmp / f"{scenario}-{seed}.mcap"
-                write_sim_log(scenario, args.duration, seed, raw, progress=False)
-                new = run_one(raw, scenario, seed)
+                logs = args.logs or tmp
+                logs.mkdir(parents=True, exist_ok=True)
+                raw = logs / f"{scenario}-{seed}-{args.duration:g}s.mcap"
+                if not raw.exists():
+                    write_sim_log(scenario, args.duration, seed, raw, progress=False)
+                new = run_one(raw, scenario, seed, kiss=not args.no_kiss)
                 rows.extend(new)
-                raw.unlink()
                 for r in new:  # as they come: a long run that is cut keeps what it measured
                     print(
                         f"{r.scenario} seed {r.seed} {r.method}: APE {r.ape_m:.3f} m "

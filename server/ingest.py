@@ -63,6 +63,13 @@ class _RateLimitedWarnings:
         log.warning(message + suffix, *args)
 
 
+def zenoh_session(app: Any) -> zenoh.Session | None:
+    """The server's open Zenoh session (``app.state.ingest``), or None before it is open: the
+    parts of the server that query agents (``session.get``) use this."""
+    ingest = getattr(app.state, "ingest", None)
+    return None if ingest is None else ingest.session
+
+
 class ZenohIngest:
     """Opens the server's Zenoh router session and feeds ``registry``; :meth:`close` always."""
 

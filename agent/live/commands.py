@@ -13,7 +13,6 @@ The agent always serves ``cmd/info`` (:func:`info_handler`): JSON
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import logging
 import threading
@@ -23,11 +22,11 @@ from dataclasses import dataclass, field
 import zenoh
 
 from agent.live.errors import LiveError
+from shared.version import tam_version
 
 logger = logging.getLogger(__name__)
 
 CommandHandler = Callable[[bytes | None], bytes]
-DIST_NAME = "tam-ground-station"
 
 
 class CommandError(LiveError):
@@ -46,14 +45,6 @@ class CommandCounters:
     def count(self, table: dict[str, int], command: str) -> None:
         with self._lock:
             table[command] = table.get(command, 0) + 1
-
-
-def agent_version() -> str:
-    """The installed ``tam`` distribution's version ("unknown" when not installed)."""
-    try:
-        return importlib.metadata.version(DIST_NAME)
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def answer(
@@ -94,7 +85,7 @@ def info_handler(
     camera: Callable[[], dict[str, str] | None] = lambda: None,
 ) -> CommandHandler:
     """The ``cmd/info`` handler; the calibration is read when asked (it may change in flight)."""
-    version = agent_version()
+    version = tam_version()
 
     def handle(payload: bytes | None) -> bytes:
         del payload

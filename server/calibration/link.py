@@ -13,19 +13,12 @@ from typing import Any
 from fastapi import FastAPI
 
 from server.calibration.errors import AgentRefused, AgentUnreachable
+from server.ingest import zenoh_session
 from shared.keys import command_key
 
 log = logging.getLogger(__name__)
 
 QUERY_TIMEOUT_S = 3.0
-
-
-def zenoh_session(app: FastAPI) -> Any:
-    """The server's Zenoh session (``app.state.ingest``), or None before it is open."""
-    ingest = getattr(app.state, "ingest", None)
-    if ingest is None:
-        return None
-    return ingest.session
 
 
 def query_sync(

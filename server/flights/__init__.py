@@ -9,7 +9,6 @@ start-up repairs flights a crash left unfinished, then records every drone's fli
 from __future__ import annotations
 
 import asyncio
-import importlib.metadata
 import logging
 from collections.abc import Mapping
 from typing import Any
@@ -27,7 +26,9 @@ from server.flights.errors import (
 from server.flights.ids import FLIGHT_ID_RE, FLIGHTS_DIR_NAME
 from server.flights.library import FlightLibrary
 from server.flights.stats import FlightInfo
+from server.ingest import zenoh_session
 from server.state import EVENT_ONLINE
+from shared.version import tam_version
 
 __all__ = [
     "FLIGHT_ID_RE",
@@ -44,24 +45,7 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DIST_NAME = "tam-ground-station"
 MB = 1_000_000
-
-
-def server_version() -> str:
-    """The installed distribution's version ("unknown" when not installed)."""
-    try:
-        return importlib.metadata.version(DIST_NAME)
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
-def _zenoh_session(app: FastAPI) -> Any:
-    ingest = getattr(app.state, "ingest", None)
-    if ingest is None:
-        return None
-    session = getattr(ingest, "session", None)
-    return session if session is not None else getattr(ingest, "_session", None)
 
 
 def flights_extension(app: FastAPI) -> None:
@@ -71,14 +55,14 @@ def flights_extension(app: FastAPI) -> None:
     settings = app.state.settings
 
     def query(drone_id: str) -> Mapping[str, Mapping[str, str]]:
-        return query_agent_info(_zenoh_session(app), drone_id)
+        return query_agent_info(zenoh_session(app), drone_id)
 
     library = FlightLibrary(
         settings.data_dir / FLIGHTS_DIR_NAME,
-        server_version(),
+        tam_version(),
         min_free_bytes=settings.min_free_mb * MB,
         query_metadata=query,
-        zenoh_session=lambda: _zenoh_session(app),
+        zenoh_session=lambda: zenoh_session(app),
     )
     app.state.flights = library
     app.include_router(flights_routes.router)

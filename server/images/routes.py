@@ -97,16 +97,18 @@ def _stored_file(service: ImageService, flight_id: str, name: str, thumb: bool) 
     return FileResponse(path, media_type="image/jpeg")
 
 
-@router.get("/{flight_id}/images/{name}")
-async def get_image(flight_id: str, name: str, service: ServiceDep, _: ViewerDep) -> FileResponse:
-    return _stored_file(service, flight_id, name, thumb=False)
-
-
-@router.get("/{flight_id}/images/{name}/thumbnail")
-async def get_thumbnail(
-    flight_id: str, name: str, service: ServiceDep, _: ViewerDep
+@router.get("/{flight_id}/images/{image_name}")
+async def get_image(
+    flight_id: str, image_name: str, service: ServiceDep, _: ViewerDep
 ) -> FileResponse:
-    return _stored_file(service, flight_id, name, thumb=True)
+    return _stored_file(service, flight_id, image_name, thumb=False)
+
+
+@router.get("/{flight_id}/images/{image_name}/thumbnail")
+async def get_thumbnail(
+    flight_id: str, image_name: str, service: ServiceDep, _: ViewerDep
+) -> FileResponse:
+    return _stored_file(service, flight_id, image_name, thumb=True)
 
 
 @router.post("/{flight_id}/images")

@@ -2,21 +2,24 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import uvicorn
 import zenoh
 from fastapi import FastAPI
+from playwright.sync_api import Page, ViewportSize, sync_playwright
 
-from server.app import create_app
+from server.app import Extension, create_app
 from server.settings import ServerSettings
 from server.viz import viz_extension
 from shared import msgs
@@ -33,6 +36,20 @@ STATUS_PERIOD_S = 1.0
 ORBIT_RADIUS_M = 3.0
 ORBIT_RATE_RAD_S = 0.4
 START_TIMEOUT_S = 20.0
+CHROMIUM = Path("/usr/bin/chromium")
+"""Debian's chromium (``apt-get install -y chromium``; CI installs it): Playwright's own browser
+downloads are never used."""
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = ViewportSize(width=1400, height=820)
 
 
 def free_port() -> int:
@@ -49,11 +66,18 @@ class LiveServer:
     zenoh_endpoint: str
 
 
-@pytest.fixture
-def live_server(tmp_path: Path) -> Iterator[LiveServer]:
-    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    settings = ServerSettings(dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0)
-    app = create_app(settings, extensions=[viz_extension])
+def dev_settings(data_dir: Path, **values: Any) -> ServerSettings:
+    """Dev-mode settings with the Zenoh router on a free loopback port."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    return ServerSettings(**{"dev": True, "data_dir": data_dir, "port": 0, **values,
+                             "zenoh_listen": [endpoint]})  # fmt: skip
+
+
+@contextlib.contextmanager
+def serving(settings: ServerSettings, extensions: Sequence[Extension]) -> Iterator[LiveServer]:
+    """A real uvicorn server with ``extensions`` on a free loopback port."""
+    zenoh_endpoint = settings.zenoh_listen[0]
+    app = create_app(settings, extensions=extensions)
     port = free_port()
     server = uvicorn.Server(
         uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
@@ -70,6 +94,25 @@ def live_server(tmp_path: Path) -> Iterator[LiveServer]:
     finally:
         server.should_exit = True
         thread.join(timeout=15.0)
+
+
+@pytest.fixture
+def page() -> Iterator[Page]:
+    """A fresh headless chromium page (downloads allowed); skips when chromium is absent."""
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)")
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport=VIEWPORT, accept_downloads=True)
+        finally:
+            browser.close()
+
+
+@pytest.fixture
+def live_server(tmp_path: Path) -> Iterator[LiveServer]:
+    with serving(dev_settings(tmp_path), [viz_extension]) as server:
+        yield server
 
 
 def status_array(stamp_ns: int) -> msgs.DiagnosticArray:

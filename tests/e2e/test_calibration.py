@@ -8,29 +8,22 @@ import math
 import re
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-import uvicorn
-from playwright.sync_api import Page, expect, sync_playwright
+from playwright.sync_api import Page, expect
 
-from server.app import create_app
 from server.calibration import calibration_extension
 from server.settings import load_settings
-from tests.e2e.conftest import free_port
-from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+from tests.e2e.conftest import free_port, serving
 
 OPERATOR_PASSWORD = "operator-password-1"
 START_TIMEOUT_S = 20.0
 AGENT_TIMEOUT_MS = 60_000
 SIM_TRUE_ZERO_RAD = 0.0375  # the static scenario's zero angle (DEFAULT_ZERO_ANGLE_RAD)
-
-if not CHROMIUM.exists():
-    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
 
 
 @dataclass
@@ -41,30 +34,15 @@ class Station:
 
 @pytest.fixture
 def station(tmp_path: Path) -> Iterator[Station]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     settings = load_settings(
         operator_password=OPERATOR_PASSWORD,
         viewer_password="viewer-password-1",
         secret_key="a-test-secret-key-that-is-long-enough",
-        zenoh_listen=[endpoint],
+        zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
         data_dir=tmp_path / "data",
     )
-    app = create_app(settings, extensions=[calibration_extension])
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "server did not start"
-        time.sleep(0.05)
-    try:
-        yield Station(f"http://127.0.0.1:{port}", endpoint)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15.0)
+    with serving(settings, [calibration_extension]) as live:
+        yield Station(live.base_url, live.zenoh_endpoint)
 
 
 def start_agent(endpoint: str, folder: Path) -> subprocess.Popen[bytes]:
@@ -85,16 +63,6 @@ def stop_agent(agent: subprocess.Popen[bytes]) -> None:
     except subprocess.TimeoutExpired:
         agent.kill()
         agent.wait()
-
-
-@pytest.fixture
-def page() -> Iterator[Page]:
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield browser.new_page(viewport=VIEWPORT)
-        finally:
-            browser.close()
 
 
 def _calibration(page: Page, base_url: str) -> dict[str, object]:

@@ -1,33 +1,26 @@
 """The gallery in a real browser: live images appear with their tags, frusta are drawn in the 3D
 scene, the inspection zip downloads with every image in poses.csv, replay mode follows tam:mode.
-
-gallery.js is added to the page here (index.html gets its <script> tag from the lead).
 """
 
 from __future__ import annotations
 
 import io
-import threading
 import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import uvicorn
-from playwright.sync_api import Page, expect, sync_playwright
+from playwright.sync_api import Page, expect
 
 from server import inspection
-from server.app import create_app
 from server.flights import flights_extension
 from server.images import images_extension
-from server.settings import ServerSettings
 from server.viz import viz_extension
 from shared import camera, msgs
 from shared.keys import topic_key
 from shared.topics import TOPIC_CAMERA
-from tests.e2e.conftest import DRONE_ID, START_TIMEOUT_S, FakeDrone, LiveServer, free_port
-from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+from tests.e2e.conftest import DRONE_ID, FakeDrone, LiveServer, dev_settings, serving
 from tests.server.images.conftest import jpeg_bytes
 
 UI_TIMEOUT_MS = 30_000
@@ -39,27 +32,9 @@ N_IMAGES = 3
 
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[LiveServer]:
-    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    settings = ServerSettings(
-        dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0, min_free_mb=0
-    )
-    app = create_app(settings, extensions=[flights_extension, viz_extension, images_extension])
-    port = free_port()
-    uv = uvicorn.Server(
-        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
-    )
-    thread = threading.Thread(target=uv.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while not uv.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("server did not start")
-        time.sleep(0.05)
-    try:
-        yield LiveServer(app, f"http://127.0.0.1:{port}", zenoh_endpoint)
-    finally:
-        uv.should_exit = True
-        thread.join(timeout=15.0)
+    extensions = [flights_extension, viz_extension, images_extension]
+    with serving(dev_settings(tmp_path, min_free_mb=0), extensions) as live:
+        yield live
 
 
 @pytest.fixture
@@ -69,18 +44,6 @@ def drone(server: LiveServer) -> Iterator[FakeDrone]:
         yield d
     finally:
         d.close()
-
-
-@pytest.fixture
-def page() -> Iterator[Page]:
-    if not CHROMIUM.exists():
-        pytest.skip(f"{CHROMIUM} absent")
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield browser.new_page(viewport=VIEWPORT, accept_downloads=True)
-        finally:
-            browser.close()
 
 
 def _send_image(drone: FakeDrone, sequence: int) -> None:
@@ -96,7 +59,6 @@ def test_gallery_frusta_and_zip_during_a_live_flight(
     page: Page, server: LiveServer, drone: FakeDrone, tmp_path: Path
 ) -> None:
     page.goto(server.base_url + "/")
-    page.add_script_tag(url="/static/gallery.js")
     gallery = page.locator("#gallery")
     expect(gallery).to_be_visible(timeout=UI_TIMEOUT_MS)
     expect(gallery.locator(".gallery-flight")).to_contain_text("live", timeout=UI_TIMEOUT_MS)

@@ -10,27 +10,22 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
-import uvicorn
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from playwright.sync_api import Page, expect, sync_playwright
+from playwright.sync_api import Page, expect
 
-from server.app import create_app
 from server.flights import flights_extension
 from server.replay import replay_extension
-from server.settings import ServerSettings
 from server.viz import viz_extension
 from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_TAM_POSE
-from tests.e2e.conftest import START_TIMEOUT_S, LiveServer, free_port
-from tests.e2e.test_ui import CHROMIUM, CHROMIUM_ARGS, VIEWPORT
+from tests.e2e.conftest import LiveServer, dev_settings, serving
 
 FLIGHT_POSES_WANTED = 40
 FLIGHT_DURATION_S = 3.0
@@ -41,31 +36,12 @@ POSITION_TOL_M = 0.011
 """The card shows centimetres (two decimals); the pose itself must match to that."""
 DRONE_ID = "d1"
 
-if not CHROMIUM.exists():
-    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
-
 
 @pytest.fixture
 def recording_server(tmp_path: Path) -> Iterator[LiveServer]:
-    zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    settings = ServerSettings(dev=True, zenoh_listen=[zenoh_endpoint], data_dir=tmp_path, port=0)
-    app = create_app(settings, extensions=[viz_extension, flights_extension, replay_extension])
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("server did not start")
-        time.sleep(0.05)
-    try:
-        yield LiveServer(app, f"http://127.0.0.1:{port}", zenoh_endpoint)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15.0)
+    extensions = [viz_extension, flights_extension, replay_extension]
+    with serving(dev_settings(tmp_path), extensions) as live:
+        yield live
 
 
 def _fly_short_flight(server: LiveServer, tmp_path: Path) -> str:
@@ -95,16 +71,6 @@ def _fly_short_flight(server: LiveServer, tmp_path: Path) -> str:
         assert time.monotonic() < deadline, "the flight never completed after landing"
         time.sleep(0.2)
     return flight_id
-
-
-@pytest.fixture
-def page() -> Iterator[Page]:
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield browser.new_page(viewport=VIEWPORT, accept_downloads=True)
-        finally:
-            browser.close()
 
 
 def _logged_poses(path: Path) -> tuple[int, list[tuple[int, tuple[float, float, float]]]]:

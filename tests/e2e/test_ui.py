@@ -8,43 +8,16 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
-import pytest
-from playwright.sync_api import Page, ViewportSize, expect, sync_playwright
+from playwright.sync_api import Page, expect
 
 from tests.e2e.conftest import DRONE_ID, FakeDrone, LiveServer
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 README_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
 """Refreshed only with TAM_UPDATE_SCREENSHOT=1; otherwise the screenshot goes to a temp folder."""
-VIEWPORT = ViewportSize(width=1400, height=820)
 UI_TIMEOUT_MS = 15_000
 VISER_CLIENT_TIMEOUT_S = 20.0
-
-if not CHROMIUM.exists():
-    pytest.skip(f"{CHROMIUM} absent (apt-get install -y chromium)", allow_module_level=True)
-
-
-@pytest.fixture
-def page() -> Iterator[Page]:
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield browser.new_page(viewport=VIEWPORT)
-        finally:
-            browser.close()
 
 
 def test_page_shows_live_drone_and_3d_view(

@@ -6,7 +6,6 @@ and the ``playwright`` Python package (its own browser downloads are never used)
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -14,8 +13,6 @@ from playwright.sync_api import Page, expect
 
 from tests.e2e.conftest import DRONE_ID, FakeDrone, LiveServer
 
-README_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "ui.png"
-"""Refreshed only with TAM_UPDATE_SCREENSHOT=1; otherwise the screenshot goes to a temp folder."""
 UI_TIMEOUT_MS = 15_000
 VISER_CLIENT_TIMEOUT_S = 20.0
 
@@ -64,7 +61,7 @@ def test_page_shows_live_drone_and_3d_view(
     if notice.count():
         notice.locator("button").first.click()
     page.wait_for_timeout(2000)  # let the scene draw the drone and the sweep for the picture
-    shot = README_SCREENSHOT if os.environ.get("TAM_UPDATE_SCREENSHOT") else tmp_path / "ui.png"
+    shot = tmp_path / "ui.png"  # the README's picture: scripts/readme_pictures.py
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
 

@@ -40,7 +40,6 @@ __all__ = [
     "PullError",
     "RecordingRefused",
     "flights_extension",
-    "server_version",
 ]
 
 log = logging.getLogger(__name__)

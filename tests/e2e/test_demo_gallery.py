@@ -16,7 +16,8 @@ from pathlib import Path
 from playwright.sync_api import Page, expect
 
 from server import inspection
-from tests.integration.test_agent_server_processes import _free_port, _tam
+from tests.integration.processes import free_port as _free_port
+from tests.integration.processes import tam_command as _tam
 from tests.integration.test_demo import URL_PREFIX, _path_env
 
 FIRST_PHOTO_TIMEOUT_MS = 60_000

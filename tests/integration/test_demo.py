@@ -9,7 +9,9 @@ import time
 import urllib.request
 from pathlib import Path
 
-from tests.integration.test_agent_server_processes import _free_port, _poll, _tam
+from tests.integration.processes import free_port as _free_port
+from tests.integration.processes import poll as _poll
+from tests.integration.processes import tam_command as _tam
 
 URL_PREFIX = "TAM ground station: http://127.0.0.1:"
 

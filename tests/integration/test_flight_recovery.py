@@ -5,14 +5,11 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
-import sys
 import time
 import urllib.request
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +23,9 @@ from shared.keys import topic_key
 from shared.topics import TOPIC_TAM_POSE
 from shared.tum import parse_tum
 from shared.zenoh_config import client_config
+from tests.integration.processes import free_port as _free_port
+from tests.integration.processes import poll as _poll
+from tests.integration.processes import tam_command as _tam
 
 BASE_STAMP_NS = 1_765_000_000_000_000_000
 POSE_PERIOD_S = 0.05
@@ -33,27 +33,6 @@ FLY_BEFORE_KILL_S = 3.45
 """Not a multiple of the 0.5 s flush interval: the kill lands late in a flush period."""
 LOSS_AT_MOST_S = 1.0
 """DESIGN §7: a killed server's log reads back up to its last second."""
-
-
-def _tam(*args: str) -> list[str]:
-    tam = shutil.which("tam")
-    return [tam, *args] if tam else [sys.executable, "-m", "agent.cli", *args]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _poll(condition: Callable[[], Any], timeout_s: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def _get(url: str) -> Any:

@@ -99,6 +99,9 @@ class LevelingConfig(_Section):
     max_rms_m: float = Field(0.03, description="rougher floor fit: FC attitude kept")
     floor_constraint: bool = Field(True, description="match later sweeps to that floor too")
     floor_band_m: float = Field(0.15, description="points this close to the floor plane match it")
+    floor_search_sweeps: int = Field(
+        60, description="no floor under the first sweep (on the ground): look this many more"
+    )
 
 
 class TamConfig(_Section):

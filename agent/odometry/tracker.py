@@ -195,6 +195,8 @@ class LidarOdometry:
             cells = valid[voxel_first_indices(pts[valid], self.cloud_voxel_m)]
             cloud_odom = corrected.transform(cells, pts[cells])
         T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
+        if self._floor is None and 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps:
+            self._floor = self._later_floor(grid_odom, T_end_final[:3, 3])
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
             self._map.insert(self._previous.T_odom_base, corners_odom, self._previous.surfaces)
@@ -224,6 +226,24 @@ class LidarOdometry:
         C = leveling_correction(floor.normal, drone_xyz) if cfg.enabled else np.eye(4)
         self._floor = floor.moved(C) if cfg.floor_constraint else None
         return C
+
+    def _later_floor(self, grid_odom: FloatArray, drone_xyz: FloatArray) -> FloorPlane | None:
+        """The floor, first seen after the first sweep (e.g. after a take-off from it): a plane
+        target from now on, in the frame as it is (no re-leveling: the trajectory never jumps)."""
+        if not self.config.leveling.floor_constraint:
+            return None
+        points = grid_odom.reshape(-1, 3)
+        floor = fit_floor(
+            points[np.all(np.isfinite(points), axis=1)], drone_xyz, self.config.leveling
+        )
+        if floor is not None:
+            logger.info("floor found after take-off: kept as a plane target")
+        return floor
+
+    @property
+    def floor(self) -> FloorPlane | None:
+        """The floor plane every sweep is also matched to (None until one is found)."""
+        return self._floor
 
     def corrected_poses(self, stamps_ns: npt.ArrayLike) -> FloatArray:
         """Corrected ``T_odom_base`` at RO-covered times: within a processed sweep its own motion

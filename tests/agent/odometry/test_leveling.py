@@ -77,3 +77,31 @@ def test_odometry_sheds_the_fcs_initial_tilt(leveling: bool) -> None:
         assert max(up_err_deg) < 0.03
     else:  # without it the FC's tilt stays in the frame: the test can fail
         assert min(up_err_deg) > 0.25
+
+
+def _take_off(t_ns: np.ndarray) -> np.ndarray:
+    """On the floor (base 0.2 m up) for the first sweep, then climbing at 0.8 m/s."""
+    dt = (np.asarray(t_ns, dtype=np.float64) - START_NS) / 1e9
+    z = 0.2 + 0.8 * np.clip(dt - 1.1, 0.0, None)
+    xyz = np.column_stack([0.5 + 0.0 * dt, 0.3 + 0.0 * dt, z])
+    return se3.from_rotvec_translation(np.column_stack([0 * dt, 0 * dt, 0.2 + 0 * dt]), xyz)
+
+
+def test_a_floor_first_seen_after_take_off_becomes_the_target_without_a_jump() -> None:
+    scans, enc_t, enc_raw = simulate_scans(_take_off, 130, noise_m=0.005, seed=6)
+    encoder = EncoderTrack()
+    encoder.append(enc_t, enc_raw)
+    config = TamConfig()
+    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
+    odom = LidarOdometry(config)
+    ro_t = START_NS + np.arange(0, 3_500_000_000, 10_000_000)
+    odom.ro.append(ro_t, _take_off(ro_t))
+    sweeps = [s for scan in scans for s in assembler.add_scan(scan)]
+    odom.process(sweeps[0])
+    assert odom.floor is None  # standing on it: nothing below the drone to fit
+    np.testing.assert_allclose(odom.corrections[0].C_start, np.eye(4))  # FC attitude kept
+    for sweep in sweeps[1:]:
+        odom.process(sweep)
+    assert odom.floor is not None
+    assert _angle_deg(odom.floor.normal, np.array([0, 0, 1.0])) < 0.05
+    assert abs(odom.floor.offset_m) < 0.01  # the room's floor is z = 0

@@ -70,7 +70,7 @@ def images_extension(app: FastAPI) -> None:
                 lambda r: service.select(r.flight, r.name),  # frustum click → gallery
             )
             app_.state.image_frusta = frusta
-            removers.append(service.add_listener(frusta.add))
+            removers.append(service.add_listener(frusta.add_live))
             service.add_selection_listener(frusta.select)
         replay = getattr(app_.state, "replay", None)
         if replay is not None:  # a replayed flight shows its images' frusta too

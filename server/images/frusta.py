@@ -66,6 +66,8 @@ class ImageFrusta:
         self._thumbnail_of = thumbnail_of
         self._on_select = on_select
         self._handles: dict[str, viser.CameraFrustumHandle] = {}
+        self._live_flights: dict[str, str] = {}
+        """Drone → the flight whose frusta the live view shows."""
         self.selected: str | None = None
         """Scene key of the highlighted frustum."""
 
@@ -113,6 +115,23 @@ class ImageFrusta:
                 select(record)
 
         self._handles[key] = handle
+
+    def add_live(self, record: ImageRecord) -> None:
+        """:meth:`add` for the live view: a drone's new flight replaces its previous flight's
+        frusta (the live view shows the flights in progress, not every flight since start)."""
+        previous = self._live_flights.get(record.drone)
+        if previous is not None and previous != record.flight:
+            self.drop_flight(previous)
+        self._live_flights[record.drone] = record.flight
+        self.add(record)
+
+    def drop_flight(self, flight_id: str) -> None:
+        """Remove one flight's frusta."""
+        prefix = f"{ROOT}/{flight_id}/"
+        for key in [k for k in self._handles if k.startswith(prefix)]:
+            self._handles.pop(key).remove()
+            if self.selected == key:
+                self.selected = None
 
     def show(self, records: list[ImageRecord]) -> None:
         """Exactly these images' frusta (others removed)."""

@@ -27,13 +27,15 @@ def server() -> Iterator[viser.ViserServer]:
         s.stop()
 
 
-def _stored(store: ImageStore, name: str, T: np.ndarray | None) -> ImageRecord:
+def _stored(
+    store: ImageStore, name: str, T: np.ndarray | None, flight: str = "f1", drone: str = "d1"
+) -> ImageRecord:
     tag = (
         tagging.untagged(T_NS, tagging.REASON_NO_POSE)
         if T is None
         else tagging.ImageTag(T_NS, tagging.INTERPOLATED, T, gap_s=0.02)
     )
-    record = ImageRecord(name, "f1", "d1", "live", "", 0, 640, 480, T_NS, tag,
+    record = ImageRecord(name, flight, drone, "live", "", 0, 640, 480, T_NS, tag,
                          intrinsics=camera.PinholeIntrinsics.from_hfov())  # fmt: skip
     colour = (len(name) * 30 % 255, 100, 100)
     stored, _ = store.add(record, jpeg_bytes(T_NS, colour=colour))
@@ -84,3 +86,15 @@ def test_selection_highlights_one_frustum(server: viser.ViserServer, tmp_path: P
     assert tuple(frusta._handles["/images/f1/bb_jpg"].color) == SELECTED_COLOUR
     frusta.select("f1", None)
     assert frusta.selected is None
+
+
+def test_live_view_shows_each_drones_flight_in_progress(
+    server: viser.ViserServer, tmp_path: Path
+) -> None:
+    store = ImageStore(tmp_path)
+    frusta = ImageFrusta(server.scene, lambda r: store.thumbnail_path(r.flight, r.name))
+    frusta.add_live(_stored(store, "a.jpg", se3.identity(), flight="f1"))
+    frusta.add_live(_stored(store, "b.jpg", se3.identity(), flight="g1", drone="d2"))
+    assert frusta.names == ["/images/f1/a_jpg", "/images/g1/b_jpg"]
+    frusta.add_live(_stored(store, "c.jpg", se3.identity(), flight="f2"))  # d1's next flight
+    assert frusta.names == ["/images/f2/c_jpg", "/images/g1/b_jpg"]

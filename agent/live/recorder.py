@@ -83,11 +83,14 @@ class OnboardRecorder:
             self._thread.start()
 
     def write(self, topic: str, msg: msgs.Message) -> None:
-        """Queue ``msg``; its log time is its header stamp, or now for headerless messages."""
+        """Queue ``msg``; its log time is its header stamp, or now for headerless messages and
+        unstamped ones (stamp 0: e.g. a photo whose exposure time is unknown)."""
         if self._writer is None:
             return
         header = getattr(msg, "header", None)
-        log_ns = header.stamp.to_ns() if isinstance(header, msgs.Header) else time.time_ns()
+        log_ns = header.stamp.to_ns() if isinstance(header, msgs.Header) else 0
+        if log_ns <= 0:
+            log_ns = time.time_ns()
         try:
             self._queue.put_nowait((topic, msg, log_ns))
         except queue.Full:

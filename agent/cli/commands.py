@@ -83,7 +83,7 @@ def process(args: argparse.Namespace) -> int:
     zero = args.zero_angle
     if zero is not None and not (math.isfinite(zero) and -math.pi < zero <= math.pi):
         raise UsageError(f"--zero-angle must be a finite angle in (-pi, pi] rad, got {zero}")
-    data = load_raw_log(Path(args.raw), zero_angle_rad=zero)
+    data = load_raw_log(Path(args.raw), zero_angle_rad=zero, ground_truth=bool(args.gt_out))
     if data.damage:
         print(f"warning: {data.damage}; processing what was readable", file=sys.stderr)
     result = process_log(data, config, progress=not args.no_progress)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import signal
 import subprocess
+import time
 import zipfile
 from pathlib import Path
 
@@ -20,6 +21,9 @@ from tests.integration.processes import free_port as _free_port
 from tests.integration.processes import tam_command as _tam
 from tests.integration.test_demo import URL_PREFIX, _path_env
 
+STOP_TIMEOUT_S = 60.0
+"""Ctrl-C to exit, the agent child's shutdown included; generous for a loaded CI machine (once
+over 30 s there). On a miss the test prints every thread's stack (``kill -USR1``)."""
 FIRST_PHOTO_TIMEOUT_MS = 60_000
 """The demo camera takes one photo every 10 s; start-up on a loaded machine adds more."""
 
@@ -46,7 +50,16 @@ def test_demo_photos_reach_the_gallery_and_the_zip(page: Page, tmp_path: Path) -
         info.value.save_as(path)
     finally:
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)  # faulthandler: every thread's stack on stderr
+            time.sleep(1.0)
+            proc.kill()
+            _, err = proc.communicate(timeout=10)
+            raise AssertionError(
+                f"tam demo still running {STOP_TIMEOUT_S} s after Ctrl-C:\n{err[-6000:]}"
+            ) from None
     with zipfile.ZipFile(io.BytesIO(path.read_bytes())) as archive:
         rows = inspection.read_poses_csv(archive.read("poses.csv").decode())
         jpegs = [n for n in archive.namelist() if n.startswith("images/") and n.endswith(".jpg")]

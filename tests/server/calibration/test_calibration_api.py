@@ -224,7 +224,8 @@ def test_estimate_routes_validate_and_report_failures(client: TestClient, drone:
     assert client.post(path, json={"seconds": "ten"}).status_code == 422
     assert client.post(path, json={"seconds": 1}).status_code == 422  # below 5 s
     r = client.post(path, json={"method": "wall", "seconds": 10})
-    assert r.status_code == 200 and r.json()["state"] == "running"
+    # the job runs in the background: with no data at all it may have failed already
+    assert r.status_code == 200 and r.json()["state"] in ("running", "failed")
     job = wait_for(lambda: (j := client.get(path).json())["state"] != "running" and j, 10.0)
     assert job["state"] == "failed"
     assert "tf_static" in job["error"]  # this drone sent no sensor data at all

@@ -10,15 +10,15 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.lidar.sweeps import Scan
-from agent.offline.cdr_fields import (
-    joint_stamp_position,
-    odometry_stamp_pose,
-    pose_stamped_stamp_pose,
-)
 from agent.offline.errors import OfflineError
 from agent.rawlog import RawLogError, RawLogReader
 from shared import conversions as conv
 from shared import msgs, se3
+from shared.cdr_fields import (
+    joint_stamp_position,
+    odometry_stamp_pose,
+    pose_stamped_stamp_pose,
+)
 from shared.timeutil import NS_PER_S
 from shared.topics import (
     TOPIC_FC_ODOMETRY,

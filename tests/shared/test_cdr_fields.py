@@ -7,13 +7,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agent.offline.cdr_fields import (
+from shared import conversions as conv
+from shared import msgs, se3
+from shared.cdr_fields import (
     joint_stamp_position,
     odometry_stamp_pose,
     pose_stamped_stamp_pose,
 )
-from shared import conversions as conv
-from shared import msgs, se3
 
 stamps = st.integers(min_value=0, max_value=2**31 * 10**9 - 1)
 floats = st.floats(allow_nan=False, allow_infinity=False, width=64)

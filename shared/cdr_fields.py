@@ -1,4 +1,4 @@
-"""The few fields ``tam process`` needs, read straight from CDR bytes without building messages.
+"""The few fields ``tam process`` and the flight stats need, read straight from CDR bytes.
 
 A 60 s log holds ~9,000 ``JointState`` and ~6,000 ``Odometry`` messages of which processing uses
 only the stamp and one angle or one pose; building every message object costs more than the

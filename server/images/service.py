@@ -30,6 +30,7 @@ from server.images.poses import PoseHistory
 from server.images.store import ImageRecord, ImageStore, safe_name
 from server.inspection import ExportImage, ZipEntry
 from shared import camera, msgs, se3, tagging
+from shared.cdr_fields import odometry_stamp_pose
 from shared.topics import TOPIC_CAMERA, TOPIC_IMAGE_TAG, TOPIC_TAM_POSE, TOPIC_TYPES
 
 log = logging.getLogger(__name__)
@@ -148,14 +149,13 @@ class ImageService:
             log.warning("image queue full: image from %s dropped", drone_id)
 
     def _add_pose(self, drone_id: str, raw: bytes) -> None:
-        try:
-            msg = msgs.decode(TOPIC_TYPES[TOPIC_TAM_POSE], raw)
-            p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            T = se3.from_translation_quaternion([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        try:  # every pose, on the Zenoh thread: read the stamp and pose only
+            stamp_ns, row = odometry_stamp_pose(raw)
+            T = se3.from_translation_quaternion(row[:3], row[3:])
         except (msgs.MessageError, ValueError):
             return  # the ingest counts malformed payloads
         if np.isfinite(T).all():
-            self.poses.add(drone_id, msg.header.stamp.to_ns(), T)
+            self.poses.add(drone_id, stamp_ns, T)
 
     # -- live images -------------------------------------------------------------------------
     def _run(self) -> None:

@@ -121,12 +121,23 @@ def _kiss(
     return PoseSeries(np.asarray(stamps, dtype=np.int64), np.stack(poses)), statistics.median(times)
 
 
+SESSION_2_DEFAULTS = TamConfig.model_validate(
+    {
+        "matching": {"constant_rate_guess": False, "redeskew_first_sweep": False},
+        "mapping": {"keyframe_spacing_m": 1.0},
+    }
+)
+"""The baseline: the configuration before the first sweep's re-deskew, the constant-rate start of
+each solve and 3 m keyframe spacing."""
+
+
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
     data = load_raw_log(raw)
     rows = [Row("RO", scenario, seed, *_errors(data, data.ro), float("nan"))]
     for name, config in (
         ("TAM odometry", TamConfig(mapping=MappingConfig(enabled=False))),
         ("TAM + mapping", TamConfig()),
+        ("TAM + mapping, v0.2 defaults", SESSION_2_DEFAULTS),
     ):
         result = process_log(data, config)
         rows.append(

@@ -9,6 +9,7 @@ the nearest keyframes of the local map (mapping); detect standing still; re-tran
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections import deque
@@ -89,6 +90,15 @@ def _xi_from_matrix(D: FloatArray, pivot: FloatArray) -> FloatArray:
     return np.concatenate([Rotation.from_matrix(R).as_rotvec(), D[:3, 3] - pivot + R @ pivot])
 
 
+def _same_rate(correction: SweepCorrection, span_ns: int, pivot: FloatArray) -> FloatArray:
+    """ξ of a correction growing at ``correction``'s rate over ``span_ns``, about ``pivot``."""
+    fraction = span_ns / max(correction.t1_ns - correction.t0_ns, 1)
+    xi = correction.xi
+    R = Rotation.from_rotvec(xi[:3]).as_matrix()
+    v_about_pivot = xi[3:] + (np.eye(3) - R) @ (correction.pivot - pivot)
+    return fraction * np.concatenate([xi[:3], v_about_pivot])
+
+
 @dataclass(slots=True)
 class LidarOdometry:
     """Consumes RO poses and sweeps; produces per-sweep corrections and corrected poses."""
@@ -105,6 +115,8 @@ class LidarOdometry:
     """The first sweep's correction: leveling on the floor (identity if none was found)."""
     _floor: FloorPlane | None = None
     """The floor found by the first sweep, in the corrected frame (a plane target from then on)."""
+    _first: tuple[Sweep, SweepCorrection] | None = None
+    """The first sweep and its RO-only correction, until the second sweep re-deskews it."""
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
@@ -120,6 +132,56 @@ class LidarOdometry:
         return len(self.ro) >= 2 and self.ro.last_ns >= sweep.t1_ns
 
     def process(self, sweep: Sweep) -> SweepResult:
+        """Correct one sweep (sweeps in time order, RO covering each: :meth:`ready_for`)."""
+        started = time.perf_counter()
+        result = self._process(sweep)
+        if self._first is not None and self._first[0] is not sweep:
+            result = self._redeskew_first(sweep, result)
+        health = dataclasses.replace(
+            result.health, processing_ms=(time.perf_counter() - started) * 1e3
+        )
+        return dataclasses.replace(result, health=health)
+
+    def _redeskew_first(self, second: Sweep, result: SweepResult) -> SweepResult:
+        """The first sweep has no earlier knot, so it was deskewed with RO alone and carries RO's
+        drift over its second (the FC's velocity and yaw-rate bias: ~1 cm, ~0.04°), which every
+        later sweep and keyframe inherits. Once the second sweep has measured the correction's
+        rate, extrapolate that rate back over the first sweep, re-deskew it and redo the second
+        against it (the frame stays anchored at the first beam)."""
+        assert self._first is not None
+        first, first_correction = self._first
+        self._first = None
+        if not self.config.matching.redeskew_first_sweep:
+            return result
+        xi_first = _same_rate(
+            result.correction,
+            first_correction.t1_ns - first_correction.t0_ns,
+            first_correction.pivot,
+        )
+        prior = self.config.matching
+        if np.linalg.norm(xi_first[:3]) > 3 * prior.prior_sigma_rad or (
+            np.linalg.norm(xi_first[3:]) > 3 * prior.prior_sigma_m
+        ):
+            logger.warning("second sweep's correction rate is implausible: first sweep kept")
+            return result
+        C_initial, had_floor = self._C_initial, self._floor is not None
+        self._reset()
+        self._C_initial = C_initial  # the leveling (a tilt) is the same to first order...
+        self._process(first, xi_first)  # ...but the floor is refitted to the re-deskewed sweep
+        self._first = None
+        if not had_floor:
+            self._floor = None
+        return self._process(second)
+
+    def _reset(self) -> None:
+        """Back to the state before the first sweep (RO kept)."""
+        self.corrections.clear()
+        self._previous = None
+        self._C_initial = None
+        self._floor = None
+        self.__post_init__()
+
+    def _process(self, sweep: Sweep, xi_forced: FloatArray | None = None) -> SweepResult:
         started = time.perf_counter()
         cfg = self.config
         feats = _features(sweep, cfg)
@@ -143,9 +205,9 @@ class LidarOdometry:
             return SourcePoints(q, s)
 
         corners, surfaces = sources(feats.corner), sources(feats.surface)
-        xi = np.zeros(6)
+        xi = np.zeros(6) if xi_forced is None else xi_forced
         result: SolveResult | None = None
-        if self._previous is not None:
+        if self._previous is not None and xi_forced is None:
             # Odometry: the previous corrected sweep. Mapping: plus the nearest keyframes.
             frames = [self._previous]
             if self._map is not None:
@@ -164,6 +226,9 @@ class LidarOdometry:
                 ),
                 pivot,
                 cfg.matching,
+                xi_init=_same_rate(self.corrections[-1], t_knot - t_prev, pivot)
+                if cfg.matching.constant_rate_guess and self.corrections
+                else None,
             )
             xi = result.xi
 
@@ -180,6 +245,8 @@ class LidarOdometry:
                 xi = _xi_from_matrix(T_start @ np.linalg.inv(T_pred_knot), pivot)
 
         correction = SweepCorrection(t_prev, t_knot, C_start, xi, pivot)
+        if not self.corrections and xi_forced is None:
+            self._first = (sweep, correction)
         if self.corrections and not self.keep_all_corrections:
             self.corrections.popleft()
         self.corrections.append(correction)
@@ -195,8 +262,9 @@ class LidarOdometry:
             cells = valid[voxel_first_indices(pts[valid], self.cloud_voxel_m)]
             cloud_odom = corrected.transform(cells, pts[cells])
         T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
-        if self._floor is None and 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps:
-            self._floor = self._later_floor(grid_odom, T_end_final[:3, 3])
+        searching = 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps
+        if self._floor is None and (searching or xi_forced is not None):
+            self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
             self._map.insert(self._previous.T_odom_base, corners_odom, self._previous.surfaces)
@@ -227,16 +295,19 @@ class LidarOdometry:
         self._floor = floor.moved(C) if cfg.floor_constraint else None
         return C
 
-    def _later_floor(self, grid_odom: FloatArray, drone_xyz: FloatArray) -> FloorPlane | None:
-        """The floor, first seen after the first sweep (e.g. after a take-off from it): a plane
-        target from now on, in the frame as it is (no re-leveling: the trajectory never jumps)."""
+    def _later_floor(
+        self, grid_odom: FloatArray, drone_xyz: FloatArray, announce: bool = True
+    ) -> FloorPlane | None:
+        """The floor, first seen after the first sweep (e.g. after a take-off from it), or refitted
+        to the re-deskewed first sweep: a plane target from now on, in the frame as it is (no
+        re-leveling: the trajectory never jumps)."""
         if not self.config.leveling.floor_constraint:
             return None
         points = grid_odom.reshape(-1, 3)
         floor = fit_floor(
             points[np.all(np.isfinite(points), axis=1)], drone_xyz, self.config.leveling
         )
-        if floor is not None:
+        if floor is not None and announce:
             logger.info("floor found after take-off: kept as a plane target")
         return floor
 

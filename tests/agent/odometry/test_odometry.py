@@ -63,3 +63,34 @@ def test_known_motion_between_sweeps_is_recovered(mapping: bool) -> None:
     mid = np.array([k1, (k1 + k2) // 2])
     err_mid = se3.relative(se3.relative(*truth(mid)), se3.relative(*odom.corrected_poses(mid)))
     assert np.linalg.norm(err_mid[:3, 3]) < 0.01
+
+
+def _frame_error_after_three_sweeps(config: TamConfig) -> tuple[float, float]:
+    """Position (m) and rotation (°) error of the corrected pose against the truth at the third
+    sweep's knot, RO drifting from the first beam on."""
+    scans, enc_t, enc_raw = simulate_scans(truth, 130, noise_m=0.005, seed=3)
+    encoder = EncoderTrack()
+    encoder.append(enc_t, enc_raw)
+    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
+    sweeps = [s for scan in scans for s in assembler.add_scan(scan)]
+    odom = LidarOdometry(config)
+    ro_t = START_NS + np.arange(0, 3_500_000_000, 10_000_000)
+    odom.ro.append(ro_t, ro(ro_t, drift_from_ns=sweeps[0].t0_ns))
+    for sweep in sweeps:
+        odom.process(sweep)
+    knot = np.array([odom.corrections[-1].t1_ns])
+    err = se3.relative(truth(knot)[0], odom.corrected_poses(knot)[0])
+    return float(np.linalg.norm(err[:3, 3])), float(np.rad2deg(se3.rotation_angle_rad(err)))
+
+
+def test_first_sweep_does_not_bake_ro_drift_into_the_frame() -> None:
+    """Deskewed with RO alone, the first sweep carries RO's drift over it into the map and every
+    later pose; re-deskewed at the second sweep's measured rate, it does not."""
+    matching = {"constant_rate_guess": True}
+    off = TamConfig.model_validate({"matching": {**matching, "redeskew_first_sweep": False}})
+    on = TamConfig.model_validate({"matching": {**matching, "redeskew_first_sweep": True}})
+    pos_off, rot_off = _frame_error_after_three_sweeps(off)
+    pos_on, rot_on = _frame_error_after_three_sweeps(on)
+    assert rot_off > 0.3  # half a sweep of 1°/s RO yaw drift: the test can fail
+    assert rot_on < 0.3 * rot_off
+    assert pos_on < 0.5 * pos_off

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import os
 from pathlib import Path
 
 from tqdm import tqdm
@@ -110,18 +111,43 @@ def write_sim_log(
             "true_zero_angle_rad": repr(sim.true_zero_angle_rad),
         }
     }
+    # Written beside ``out`` and renamed at the end: an interrupted run leaves no log that looks
+    # complete (a benchmark reusing its logs would read a truncated one).
+    partial = out.with_name(out.name + ".partial")
+    try:
+        _simulate(sim, scenario.name, recorded, duration_s, partial, metadata, counts, progress)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    os.replace(partial, out)
+    counts[TOPIC_TF_STATIC] = 1
+    logger.info("wrote %s: %s", out, counts)
+    return counts
+
+
+def _simulate(
+    sim: HangarSimulator,
+    name: str,
+    recorded_zero_angle_rad: float,
+    duration_s: float,
+    out: Path,
+    metadata: dict[str, dict[str, str]],
+    counts: dict[str, int],
+    progress: bool,
+) -> None:
     with (
         RawLogWriter(out, metadata=metadata) as writer,
         tqdm(
             total=round(duration_s, 1),
             unit="sim s",
             disable=not progress,
-            desc=f"simulating {scenario.name}",
+            desc=f"simulating {name}",
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
         ) as bar,
     ):
-        source = "simulator" if recorded == sim.true_zero_angle_rad else "simulator (mis-set)"
-        writer.add_calibration(recorded, source)
+        mis_set = recorded_zero_angle_rad != sim.true_zero_angle_rad
+        source = "simulator (mis-set)" if mis_set else "simulator"
+        writer.add_calibration(recorded_zero_angle_rad, source)
         tf_static = conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount)
         writer.write(TOPIC_TF_STATIC, tf_static, log_time_ns=sim.start_ns)
         last_s = 0.0
@@ -134,6 +160,3 @@ def write_sim_log(
                 bar.update(round(now_s - last_s, 1))
                 last_s = now_s
         bar.update(max(0.0, round(duration_s - last_s, 1)))
-    counts[TOPIC_TF_STATIC] = 1
-    logger.info("wrote %s: %s", out, counts)
-    return counts

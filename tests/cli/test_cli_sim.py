@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+import signal
+import subprocess
+import sys
+import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
@@ -100,3 +105,27 @@ def test_eval_of_ro_on_a_simulated_log_equals_evo(short_log: Path, tmp_path: Pat
         ape.process_data((ref, aligned))
         assert ours.translation_m.rmse > 1e-3  # RO drifts: a real comparison
         assert abs(ours.translation_m.rmse - ape.get_statistic(metrics.StatisticsType.rmse)) < 1e-6
+
+
+def test_interrupted_sim_leaves_no_log_that_looks_complete(tmp_path: Path) -> None:
+    """Ctrl-C mid-simulation: neither the log nor its partial file is left behind."""
+    out = tmp_path / "long.mcap"
+    partial = tmp_path / "long.mcap.partial"
+    tam = shutil.which("tam")
+    command = [tam] if tam else [sys.executable, "-m", "agent.cli"]
+    args = ["sim", "--duration", "600", "--out", str(out), "--no-progress"]
+    with subprocess.Popen([*command, *args], stdout=subprocess.DEVNULL) as proc:
+        try:
+            deadline = time.monotonic() + 60.0
+            while not (partial.exists() and partial.stat().st_size > 100_000):
+                assert proc.poll() is None, "tam sim ended before writing"
+                assert time.monotonic() < deadline, "the simulation never started writing"
+                time.sleep(0.1)
+            assert not out.exists()  # written under the partial name until it is complete
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=30)
+        finally:
+            proc.kill()
+    assert proc.returncode != 0
+    assert not out.exists()
+    assert not partial.exists()

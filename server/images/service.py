@@ -6,7 +6,8 @@ up to :data:`POSE_WAIT_S` for a pose at or after the exposure (poses arrive with
 tag against the drone's recent poses, store the image and its thumbnail under the drone's
 recording flight, and record the tag into that flight's MCAP as ``/tam/image_tag``
 (``std_msgs/msg/String``, the JSON of :meth:`ImageRecord.to_dict` minus the retag history,
-log time = receive time). Uploads are tagged against the whole flight's recorded trajectory.
+log time = receive time). Uploads are tagged against the whole flight's recorded trajectory
+and get intrinsics from their EXIF focal length (none without one).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy.typing as npt
 from agent.camera.exif import read_exposure
 from server.images.decode import check_jpeg
 from server.images.errors import ImageRejected, ImagesError
+from server.images.exif_intrinsics import read_intrinsics
 from server.images.poses import PoseHistory
 from server.images.store import ImageRecord, ImageStore, safe_name
 from server.inspection import ExportImage, ZipEntry
@@ -272,7 +274,9 @@ class ImageService:
         clock_offset_s: float | None = None,
     ) -> tuple[ImageRecord, bool]:
         """An operator's upload into a flight: checked, matched by EXIF exposure time to the
-        flight's poses, stored. Returns ``(record, created)``; raises :class:`ImageRejected`."""
+        flight's poses, given pinhole intrinsics from its EXIF focal length when it has a usable
+        one (:mod:`server.images.exif_intrinsics`), stored. Returns ``(record, created)``;
+        raises :class:`ImageRejected`."""
         width, height = check_jpeg(data)
         info = self.flights.info(flight_id)
         drone = str(getattr(info, "drone", "") or "")
@@ -294,6 +298,7 @@ class ImageService:
             height=height,
             received_ns=time.time_ns(),
             tag=tag,
+            intrinsics=read_intrinsics(data),
             original_name=filename,
         )
         stored, created = self.store.add(record, data)

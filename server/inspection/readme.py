@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from server.inspection.records import ExportImage
 from server.inspection.xmp import TAM_NS
 
 README_TEMPLATE = """TAM pose-tagged inspection log
@@ -16,6 +17,15 @@ Contents
   transforms.json   nerfstudio (tagged images with known intrinsics)
   colmap/           cameras.txt, images.txt, points3D.txt (empty): COLMAP text model
   README.txt        this file
+
+Which images are where
+  images/, poses.csv and the XMP sidecars hold every image. transforms.json and colmap/ hold the
+  tagged images whose pinhole intrinsics are known: drone-camera images (the flight's camera
+  record) and uploaded photos whose EXIF states a focal length (FocalLength x the focal-plane
+  resolution, else FocalLengthIn35mmFilm with the image's longer side taken as 36 mm; principal
+  point at the centre, no distortion: a nominal model, to be refined by the reconstruction).
+  Each distinct set of intrinsics is its own COLMAP camera.
+  Left out of transforms.json and colmap/:{left_out}
 
 Frames
   odom        the fixed world frame of the flight: x towards the hangar door, y left, z up
@@ -41,12 +51,26 @@ Conventions
 """
 
 
-def readme_text(flight_id: str, drone: str, n_images: int, n_tagged: int, n_exported: int) -> str:
+NO_INTRINSICS = "no intrinsics: no usable EXIF focal length, or not the drone camera's size"
+
+
+def left_out_reason(image: ExportImage) -> str | None:
+    """Why an image is not in transforms.json / COLMAP (None if it is)."""
+    if image.tag.T_odom_camera is None:
+        return f"untagged: {image.tag.reason or 'no pose'}"
+    return NO_INTRINSICS if image.intrinsics is None else None
+
+
+def readme_text(flight_id: str, drone: str, images: list[ExportImage]) -> str:
+    """The README of a zip of ``images``, listing those left out of transforms.json / COLMAP."""
+    left_out = [(i.name, r) for i in images if (r := left_out_reason(i)) is not None]
+    lines = "".join(f"\n    {name}  {reason}" for name, reason in left_out)
     return README_TEMPLATE.format(
         flight_id=flight_id,
         drone=drone,
-        n_images=n_images,
-        n_tagged=n_tagged,
-        n_exported=n_exported,
+        n_images=len(images),
+        n_tagged=sum(i.tag.T_odom_camera is not None for i in images),
+        n_exported=len(images) - len(left_out),
+        left_out=lines or " none",
         tam_ns=TAM_NS,
     )

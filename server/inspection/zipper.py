@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from server.inspection.colmap import write_colmap
-from server.inspection.nerfstudio import IMAGES_DIR, exportable, write_transforms
+from server.inspection.nerfstudio import IMAGES_DIR, write_transforms
 from server.inspection.poses_csv import write_poses_csv
 from server.inspection.readme import readme_text
 from server.inspection.records import ExportImage
@@ -57,13 +57,7 @@ def inspection_files(entries: list[ZipEntry], flight_id: str, drone: str) -> dic
     images = [e.image for e in entries]
     cameras_txt, images_txt = write_colmap(images)
     files = {
-        "README.txt": readme_text(
-            flight_id,
-            drone,
-            len(images),
-            sum(i.tag.T_odom_camera is not None for i in images),
-            len(exportable(images)),
-        ),
+        "README.txt": readme_text(flight_id, drone, images),
         "poses.csv": write_poses_csv(images),
         "transforms.json": write_transforms(images),
         "colmap/cameras.txt": cameras_txt,

@@ -123,12 +123,11 @@ def _kiss(
 
 SESSION_2_DEFAULTS = TamConfig.model_validate(
     {
-        "matching": {"constant_rate_guess": False, "redeskew_first_sweep": False},
+        "matching": {"redeskew_first_sweep": False},
         "mapping": {"keyframe_spacing_m": 1.0},
     }
 )
-"""The baseline: the configuration before the first sweep's re-deskew, the constant-rate start of
-each solve and 3 m keyframe spacing."""
+"""The baseline: the configuration before the first sweep's re-deskew and 2 m keyframe spacing."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:

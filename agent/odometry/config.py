@@ -65,9 +65,6 @@ class MatchingConfig(_Section):
     point_sigma_m: float = Field(0.02, description="σ of a point-to-line/plane residual")
     prior_sigma_rad: float = Field(0.02, description="RO prior: rotation increment σ per sweep")
     prior_sigma_m: float = Field(0.1, description="RO prior: translation increment σ per sweep")
-    constant_rate_guess: bool = Field(
-        True, description="start each solve from the previous sweep's correction rate (else 0)"
-    )
     redeskew_first_sweep: bool = Field(
         True,
         description="re-deskew the first sweep with the second sweep's correction rate (else "
@@ -83,7 +80,7 @@ class MappingConfig(_Section):
     """Keyframe local map (beyond the thesis, ch. 12)."""
 
     enabled: bool = True
-    keyframe_spacing_m: float = Field(3.0, description="new keyframe after moving this far")
+    keyframe_spacing_m: float = Field(2.0, description="new keyframe after moving this far")
     keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
     match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")

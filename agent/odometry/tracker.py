@@ -226,9 +226,6 @@ class LidarOdometry:
                 ),
                 pivot,
                 cfg.matching,
-                xi_init=_same_rate(self.corrections[-1], t_knot - t_prev, pivot)
-                if cfg.matching.constant_rate_guess and self.corrections
-                else None,
             )
             xi = result.xi
 

@@ -127,7 +127,7 @@ SESSION_2_DEFAULTS = TamConfig.model_validate(
         "mapping": {"keyframe_spacing_m": 1.0},
     }
 )
-"""The baseline: the configuration before the first sweep's re-deskew and 2 m keyframe spacing."""
+"""The baseline: the configuration before the first sweep's re-deskew and 4 m keyframe spacing."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:

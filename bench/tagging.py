@@ -1,14 +1,16 @@
 """Benchmark: inspection-image tagging accuracy on a simulated ``orbit`` flight.
 
 Simulates a raw log (``tam sim``'s code path), runs ``tam process``'s pipeline over it (TAM
-odometry + mapping, default configuration), keeps its corrected poses at 50 Hz — the ``/tam/pose``
-stream the live agent sends — and tags an exposure every ``--every`` seconds (at a random phase
-between poses) with :func:`shared.tagging.tag_image` and the default camera mount. Each tag's
-camera pose is compared with the simulator's exact camera pose at the exposure (no alignment:
-the error an operator gets). More rows split the budget: the TAM poses aligned onto the truth at
-the first pose (origin) and by least squares (SE(3), evo's ``-a``), which removes the flight
-controller's initial attitude error the odometry inherits; the same exposures tagged against the
-ground-truth poses at 50 Hz (interpolation error alone); and against RO at 50 Hz.
+odometry + mapping, default configuration) and tags an exposure every ``--every`` seconds (at a
+random phase between poses) with :func:`shared.tagging.tag_image` and the default camera mount.
+Each tag's camera pose is compared with the simulator's exact camera pose at the exposure (no
+alignment: the error an operator gets). Two TAM pose streams at 50 Hz: each sweep's own
+correction, interpolated between knots (what ``tam process`` and a reprocessed flight give), and
+the live ``/tam/pose`` the agent publishes (the latest correction available, extrapolated; the
+tags a live photo gets). More rows split the budget: the first stream aligned onto the truth at
+the first pose (origin) and by least squares (SE(3), evo's ``-a``), which removes the frame
+error the odometry starts with; the same exposures tagged against the ground-truth poses at
+50 Hz (interpolation error alone); and against RO at 50 Hz.
 
 Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 3] [--out bench/results/tagging.md]``
 """
@@ -28,7 +30,7 @@ import numpy as np
 from agent.evaluation.alignment import align_origin, align_se3
 from agent.odometry.config import TamConfig
 from agent.offline.log_data import load_raw_log
-from agent.offline.process import process_log
+from agent.offline.process import ProcessResult, process_log
 from agent.sim.runner import write_sim_log
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
@@ -39,7 +41,7 @@ POSE_DECIMATION = 2
 """RO-rate (100 Hz) corrected poses → the 50 Hz /tam/pose stream."""
 WARM_UP_S = 5.0
 """Exposures start this long after the log start (the first sweeps)."""
-ROWS_PER_SEED = 5
+ROWS_PER_SEED = 6
 TARGET_POSITION_M = 0.03
 TARGET_ORIENTATION_DEG = 0.3
 
@@ -79,6 +81,28 @@ def _row(source: str, seed: int, tags: list[tagging.ImageTag], truth: np.ndarray
     )  # fmt: skip
 
 
+HINDSIGHT = "TAM, each sweep's own correction, 50 Hz"
+LIVE = "TAM live /tam/pose (latest correction extrapolated)"
+READOUT_NS = 25_000_000
+"""A sweep's last scan reaches the agent one scan period after its first beam."""
+
+
+def live_poses(result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray) -> np.ndarray:
+    """The poses the live agent would have published: each RO sample corrected with the latest
+    sweep correction already available then (extrapolated past its knot, as ``LivePipeline``
+    does), a sweep being available once its last scan is in and it has been processed."""
+    knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
+    half_sweep = np.diff(knots, prepend=knots[0] - int(np.median(np.diff(knots)))) // 2
+    processing = np.array([s.health.processing_ms for s in result.sweeps]) * 1e6
+    ready = knots + half_sweep + READOUT_NS + processing.astype(np.int64)
+    which = np.searchsorted(ready, ro_stamps_ns, side="right") - 1
+    out = ro_T.copy()
+    for k in np.unique(which[which >= 0]):
+        sel = which == k
+        out[sel] = result.sweeps[int(k)].correction.corrections_at(ro_stamps_ns[sel]) @ ro_T[sel]
+    return out
+
+
 def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> list[Row]:
     raw = workdir / f"orbit-{seed}.mcap"
     write_sim_log("orbit", duration_s, seed, raw, progress=False)
@@ -105,10 +129,12 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_gt = se3.from_rotation_translation(gt_R, gt_pos)
     ro_stamps, ro_T = data.ro.stamps_ns[::POSE_DECIMATION], data.ro.T[::POSE_DECIMATION]
     T_tam = result.trajectory.T[::POSE_DECIMATION]
+    T_live = live_poses(result, ro_stamps, ro_T)
     return [
-        _row("TAM /tam/pose 50 Hz", seed, tag_all(stamps, T_tam), truth),
+        _row(HINDSIGHT, seed, tag_all(stamps, T_tam), truth),
         _row("  same, origin-aligned", seed, tag_all(stamps, align_origin(T_gt, T_tam)), truth),
         _row("  same, SE(3)-aligned", seed, tag_all(stamps, align_se3(T_gt, T_tam)), truth),
+        _row(LIVE, seed, tag_all(ro_stamps, T_live), truth),
         _row("ground truth 50 Hz (interpolation only)", seed, tag_all(gt_stamps, T_gt), truth),
         _row("RO 50 Hz", seed, tag_all(ro_stamps, ro_T), truth),
     ]  # fmt: skip
@@ -167,14 +193,20 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             rows.extend(run_seed(seed, args.duration, args.every, Path(tmp)))
             print("\n".join(_table(rows[-ROWS_PER_SEED:])[2:]), flush=True)
-    tam = [r for r in rows if r.source.startswith("TAM")]
-    worst_pos = max(r.pos_max_m for r in tam)
-    worst_rot = max(r.rot_max_deg for r in tam)
-    met = worst_pos <= TARGET_POSITION_M and worst_rot <= TARGET_ORIENTATION_DEG
+    verdicts = []
+    for source in (HINDSIGHT, LIVE):
+        sel = [r for r in rows if r.source == source]
+        worst_pos = max(r.pos_max_m for r in sel)
+        worst_rot = max(r.rot_max_deg for r in sel)
+        worst_rmse = max(r.pos_rmse_m for r in sel)
+        met = worst_pos <= TARGET_POSITION_M and worst_rot <= TARGET_ORIENTATION_DEG
+        verdicts.append(
+            f"{source}: position RMSE ≤ {worst_rmse:.4f} m, worst tag {worst_pos:.4f} m, "
+            f"{worst_rot:.4f}° — " + ("met" if met else "NOT met") + " for every tag."
+        )
     verdict = (
         f"Target (issue #8): interpolated tags within {TARGET_POSITION_M} m and "
-        f"{TARGET_ORIENTATION_DEG}° of the truth. Worst TAM tag over all seeds: {worst_pos:.4f} m, "
-        f"{worst_rot:.4f}° — " + ("met." if met else "NOT met.")
+        f"{TARGET_ORIENTATION_DEG}° of the truth. " + " ".join(verdicts)
     )
     aligned = [r for r in rows if "SE(3)" in r.source]
     interp = [r for r in rows if r.source.startswith("ground truth")]

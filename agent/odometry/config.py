@@ -80,7 +80,7 @@ class MappingConfig(_Section):
     """Keyframe local map (beyond the thesis, ch. 12)."""
 
     enabled: bool = True
-    keyframe_spacing_m: float = Field(2.0, description="new keyframe after moving this far")
+    keyframe_spacing_m: float = Field(4.0, description="new keyframe after moving this far")
     keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
     match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")

@@ -126,3 +126,16 @@ def land(client: TestClient, drone_id: str = "d1") -> None:
 
 
 __all__ = ["TOPIC_CAMERA", "image_bytes", "jpeg_bytes", "wait_for"]
+
+
+EXPOSURE_NS = BASE_STAMP_NS + 40 * POSE_PERIOD_NS + 5_000_000
+"""An exposure time inside :func:`fly`'s poses (between two of them)."""
+
+
+@pytest.fixture
+def landed(client: TestClient, drone: zenoh.Session) -> str:
+    """A flight flown by :func:`fly`, landed and completed: its id."""
+    flight_id = fly(client, drone)
+    land(client)
+    wait_for(lambda: client.get(f"/api/flights/{flight_id}").json()["state"] == "complete")
+    return flight_id

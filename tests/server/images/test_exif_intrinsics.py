@@ -10,7 +10,6 @@ from collections.abc import Mapping
 from fractions import Fraction
 
 import pytest
-import zenoh
 from fastapi.testclient import TestClient
 from PIL import ExifTags, Image
 from PIL.TiffImagePlugin import IFDRational
@@ -19,8 +18,7 @@ from agent.camera.exif import exif_bytes
 from server import inspection
 from server.images import exif_intrinsics as ei
 from shared.camera import PinholeIntrinsics
-from tests.server.conftest import wait_for
-from tests.server.images.conftest import BASE_STAMP_NS, POSE_PERIOD_NS, fly, land
+from tests.server.images.conftest import EXPOSURE_NS
 
 WIDTH_PX, HEIGHT_PX = 800, 600
 """Test photos: a 6.4 × 4.8 mm sensor at 800 × 600 is 125 px/mm."""
@@ -144,15 +142,6 @@ def test_unreadable_bytes_give_none() -> None:
 
 
 # -- upload → export ---------------------------------------------------------------------------
-EXPOSURE_NS = BASE_STAMP_NS + 40 * POSE_PERIOD_NS + 5_000_000
-
-
-@pytest.fixture
-def landed(client: TestClient, drone: zenoh.Session) -> str:
-    flight_id = fly(client, drone)
-    land(client)
-    wait_for(lambda: client.get(f"/api/flights/{flight_id}").json()["state"] == "complete")
-    return flight_id
 
 
 def _upload(client: TestClient, flight_id: str, data: bytes, name: str) -> dict[str, object]:

@@ -6,7 +6,6 @@ import io
 import zipfile
 from pathlib import Path
 
-import pytest
 import zenoh
 from fastapi.testclient import TestClient
 
@@ -14,26 +13,15 @@ from server import inspection
 from shared import tagging
 from shared.timeutil import NS_PER_S
 from shared.zenoh_config import client_config
-from tests.server.conftest import wait_for
 from tests.server.images.conftest import (
-    BASE_STAMP_NS,
-    POSE_PERIOD_NS,
+    EXPOSURE_NS,
     app_client,
     fly,
     jpeg_bytes,
     land,
 )
 
-EXPOSURE_NS = BASE_STAMP_NS + 40 * POSE_PERIOD_NS + 5_000_000
 MB = 1_000_000
-
-
-@pytest.fixture
-def landed(client: TestClient, drone: zenoh.Session) -> str:
-    flight_id = fly(client, drone)
-    land(client)
-    wait_for(lambda: client.get(f"/api/flights/{flight_id}").json()["state"] == "complete")
-    return flight_id
 
 
 def _upload(

@@ -84,6 +84,12 @@ class MappingConfig(_Section):
     keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
     match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")
+    unfrozen_keyframes: int = Field(
+        20,
+        ge=0,
+        description="newest keyframes kept with their grid; older ones have all planes fitted and "
+        "the grid dropped (0.7 instead of 3 MB each, same matches)",
+    )
 
 
 class MotionConfig(_Section):

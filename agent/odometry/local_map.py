@@ -4,7 +4,9 @@ A corrected sweep becomes a keyframe when the drone has moved ``keyframe_spacing
 ``keyframe_angle_deg`` from every keyframe. A new sweep is refined against the
 ``match_keyframes`` nearest keyframes, so when an inspection flight circles back to a place it
 snaps to what it saw there before and drift stays bounded. Memory is bounded by
-``max_keyframes``: the keyframe farthest from the drone is dropped first.
+``max_keyframes``: the keyframe farthest from the drone is dropped first. Beyond the
+``unfrozen_keyframes`` newest, a keyframe has every plane fitted once (~20 ms) and its grid
+dropped: 0.7 MB instead of 3 MB, same answers.
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ class KeyframeMap:
         self, T_odom_base: FloatArray, corners: FloatArray, surfaces: OrganizedCloud
     ) -> None:
         self.keyframes.append(Keyframe(T_odom_base, corners, surfaces))
+        if len(self.keyframes) > self.config.unfrozen_keyframes:
+            self.keyframes[-self.config.unfrozen_keyframes - 1].surfaces.freeze()
         if len(self.keyframes) > self.config.max_keyframes:
             d = self._distances(T_odom_base[:3, 3])
             del self.keyframes[int(np.argmax(d))]

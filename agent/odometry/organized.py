@@ -46,7 +46,7 @@ class OrganizedCloud:
     """
 
     def __init__(self, grid_odom: FloatArray) -> None:
-        self.grid = grid_odom
+        self.grid: FloatArray | None = grid_odom
         flat = grid_odom.reshape(-1, 3)
         valid = np.flatnonzero(np.all(np.isfinite(flat), axis=1))
         self.cells = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
@@ -62,6 +62,28 @@ class OrganizedCloud:
     def __len__(self) -> int:
         return len(self.points)
 
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the arrays (the grid and moment table go once frozen)."""
+        arrays = (self.grid, self._moments, self.cells, self.points, self._normals)
+        return sum(a.nbytes for a in arrays if a is not None) + 2 * self.cells.size
+
+    def freeze(self) -> None:
+        """Fit every cell's plane now and drop the grid and its moment table: a keyframe kept for
+        the rest of the flight then costs about a third of the memory, and answers the same."""
+        if self.grid is None:
+            return
+        new = np.flatnonzero(~self._fitted)
+        if new.size:
+            if self._moments is None:
+                self._moments = _summed_moments(self.grid)
+            self._ok[new], self._normals[new] = _patch_planes(
+                self._moments, self.grid.shape[1], self.cells[new]
+            )
+            self._fitted[new] = True
+        self.grid = None
+        self._moments = None
+
     def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
         """Planes for ``query`` points (``k`` is unused: the patch size is fixed).
 
@@ -76,6 +98,7 @@ class OrganizedCloud:
         j = j[found]
         new = np.unique(j[~self._fitted[j]])
         if new.size:
+            assert self.grid is not None  # a frozen cloud has every cell fitted
             if self._moments is None:
                 self._moments = _summed_moments(self.grid)
             self._ok[new], self._normals[new] = _patch_planes(

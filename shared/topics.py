@@ -11,6 +11,7 @@ TOPIC_GROUND_TRUTH = "/ground_truth/pose"
 TOPIC_CAMERA = "/camera/image/compressed"
 TOPIC_TAM_POSE = "/tam/pose"
 TOPIC_TAM_SWEEP = "/tam/sweep"
+TOPIC_TAM_PATH = "/tam/path"
 TOPIC_TAM_STATUS = "/tam/status"
 TOPIC_IMAGE_TAG = "/tam/image_tag"
 
@@ -24,6 +25,7 @@ TOPIC_TYPES: dict[str, str] = {
     TOPIC_CAMERA: "sensor_msgs/msg/CompressedImage",
     TOPIC_TAM_POSE: "nav_msgs/msg/Odometry",
     TOPIC_TAM_SWEEP: "sensor_msgs/msg/PointCloud2",
+    TOPIC_TAM_PATH: "nav_msgs/msg/Path",
     TOPIC_TAM_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
     TOPIC_IMAGE_TAG: "std_msgs/msg/String",
 }

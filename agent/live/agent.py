@@ -22,7 +22,7 @@ from agent.live.commands import info_handler
 from agent.live.errors import LiveError
 from agent.live.log_transfer import LogTransfer
 from agent.live.monitor import SensorMonitor
-from agent.live.pipeline import LivePipeline, PoseEstimate
+from agent.live.pipeline import LivePipeline, PoseEstimate, RefinedPath
 from agent.live.publisher import ZenohPublisher
 from agent.live.recorder import DEFAULT_RECORD_DIR, OnboardRecorder
 from agent.live.sources import SensorSource, SimSource
@@ -81,6 +81,7 @@ class LiveAgent:
             self.calibration.zero_angle_rad,
             on_pose=self._on_pose,
             on_sweep=self._on_sweep,
+            on_path=self._on_path,
         )
         self.recorder: OnboardRecorder | None = None
         if record_dir is not None:
@@ -113,6 +114,9 @@ class LiveAgent:
 
     def _on_sweep(self, result: SweepResult, stamp_ns: int) -> None:
         self.publisher.publish_sweep(result, stamp_ns)
+
+    def _on_path(self, path: RefinedPath) -> None:
+        self.publisher.publish_path(path)
 
     # -- status ------------------------------------------------------------------------------
 

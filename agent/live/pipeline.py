@@ -6,6 +6,11 @@ becomes a corrected pose at once (the latest correction applied to RO, as
 ``LidarOdometry.corrected_poses`` does past the last sweep), while scans, encoder and RO samples
 go through one bounded queue to a single worker thread that assembles and matches sweeps.
 
+After each sweep the worker also hands ``on_path`` the final corrected poses of the knot
+interval that sweep settled (:class:`RefinedPath`: ``correction.corrections_at(t) @ RO(t)`` from
+the previous knot to this one, as ``LidarOdometry.corrected_poses`` gives them offline), which
+replace the extrapolated poses streamed for that interval.
+
 :meth:`LivePipeline.set_zero_angle` changes the laser zero angle live: the worker switches before
 its next batch, so every scan registered from then on uses the new value. :attr:`latest_sweep`
 keeps the last sweep's polar data for the calibration preview.
@@ -34,6 +39,7 @@ from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
 WORK_QUEUE_SIZE = 4000
@@ -46,6 +52,12 @@ PREVIEW_MIN_SCANS = 30
 """A sweep kept for the calibration preview is a whole half turn (~40 scans), not a first
 partial one."""
 _POLL_S = 0.2
+PATH_PERIOD_NS = 20_000_000
+"""Refined poses at 50 Hz (every other 100 Hz RO sample), as ``/tam/pose``."""
+PATH_MIN_GAP_NS = 5_000_000
+"""An RO sample this close to a knot is left out (the knot itself is in the path)."""
+MAX_PATH_POSES = 60
+"""A longer interval (sweeps dropped) is thinned to this many poses."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,9 +70,19 @@ class PoseEstimate:
     angular_velocity_base: FloatArray
 
 
+@dataclass(frozen=True, slots=True)
+class RefinedPath:
+    """Final corrected ``T_odom_base`` ``(N, 4, 4)`` at ``stamps_ns`` ``(N,)`` (increasing),
+    from one knot to the next, both included: ``stamps_ns[-1]`` is the interval's end."""
+
+    stamps_ns: IntArray
+    T_odom_base: FloatArray
+
+
 PoseSink = Callable[[PoseEstimate], None]
 SweepSink = Callable[[SweepResult, int], None]
 """Called with the result and the sweep's end (last beam) stamp, ns."""
+PathSink = Callable[[RefinedPath], None]
 
 
 def _ignore_pose(_: PoseEstimate) -> None:
@@ -69,6 +91,24 @@ def _ignore_pose(_: PoseEstimate) -> None:
 
 def _ignore_sweep(_: SweepResult, __: int) -> None:
     return None
+
+
+def _ignore_path(_: RefinedPath) -> None:
+    return None
+
+
+def path_stamps(ro_stamps_ns: IntArray, t0_ns: int, t1_ns: int) -> IntArray:
+    """Stamps of the refined path over ``[t0_ns, t1_ns]``: both knots, and between them the
+    first RO sample of every :data:`PATH_PERIOD_NS` (at most :data:`MAX_PATH_POSES` in all)."""
+    if t1_ns <= t0_ns:
+        return np.array([t0_ns], dtype=np.int64)
+    period_ns = max(PATH_PERIOD_NS, -(-(t1_ns - t0_ns) // (MAX_PATH_POSES - 1)))
+    clear_of_knots = (ro_stamps_ns >= t0_ns + PATH_MIN_GAP_NS) & (
+        ro_stamps_ns <= t1_ns - PATH_MIN_GAP_NS
+    )
+    inside = ro_stamps_ns[clear_of_knots]
+    _, first = np.unique((inside - t0_ns) // period_ns, return_index=True)
+    return np.concatenate([[t0_ns], inside[first], [t1_ns]]).astype(np.int64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +140,8 @@ _Item = Scan | _Encoder | _Ro | None
 
 class LivePipeline:
     """Feeds odometry from live messages; poses to ``on_pose`` (caller's thread, every RO
-    sample), sweep results to ``on_sweep`` (worker thread, ~1 Hz)."""
+    sample), sweep results to ``on_sweep`` and refined paths to ``on_path`` (worker thread,
+    ~1 Hz)."""
 
     def __init__(
         self,
@@ -109,6 +150,7 @@ class LivePipeline:
         *,
         on_pose: PoseSink = _ignore_pose,
         on_sweep: SweepSink = _ignore_sweep,
+        on_path: PathSink = _ignore_path,
         T_base_mount: FloatArray | None = None,
         cloud_voxel_m: float = SWEEP_VOXEL_M,
         queue_size: int = WORK_QUEUE_SIZE,
@@ -116,6 +158,7 @@ class LivePipeline:
         self.config = config
         self.on_pose = on_pose
         self.on_sweep = on_sweep
+        self.on_path = on_path
         self._encoder = EncoderTrack(zero_angle_rad)
         self._zero_angle_rad = float(zero_angle_rad)  # requested; the worker adopts it
         self.latest_sweep: SweepSnapshot | None = None
@@ -281,3 +324,13 @@ class LivePipeline:
             self.on_sweep(result, sweep.t1_ns)
         except Exception:
             logger.exception("sweep sink failed")
+        try:
+            self.on_path(self.refined_path(result.correction))
+        except Exception:
+            logger.exception("path sink failed")
+
+    def refined_path(self, correction: SweepCorrection) -> RefinedPath:
+        """The final poses over ``correction``'s knot interval (worker thread: reads RO)."""
+        ro = self._odometry.ro
+        stamps = path_stamps(ro.stamps_ns, correction.t0_ns, correction.t1_ns)
+        return RefinedPath(stamps, correction.corrections_at(stamps) @ ro.at(stamps))

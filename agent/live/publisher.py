@@ -16,7 +16,7 @@ import zenoh
 
 from agent.live.cloud import downsample_sweep
 from agent.live.commands import CommandCounters, CommandHandler, answer
-from agent.live.pipeline import PoseEstimate
+from agent.live.pipeline import PoseEstimate, RefinedPath
 from agent.odometry.tracker import SweepResult
 from shared import conversions as conv
 from shared import keys, msgs
@@ -24,6 +24,7 @@ from shared.pointcloud import xyz_pointcloud2
 from shared.topics import (
     TOPIC_CAMERA,
     TOPIC_FC_ODOMETRY,
+    TOPIC_TAM_PATH,
     TOPIC_TAM_POSE,
     TOPIC_TAM_STATUS,
     TOPIC_TAM_SWEEP,
@@ -42,6 +43,7 @@ CONNECT_ATTEMPT_MS = 1000
 """Each open attempt gives up after this; attempts repeat until :meth:`close`."""
 PUBLISHED_TOPICS = (
     TOPIC_TAM_POSE,
+    TOPIC_TAM_PATH,
     TOPIC_TAM_SWEEP,
     TOPIC_TAM_STATUS,
     TOPIC_FC_ODOMETRY,
@@ -211,6 +213,21 @@ class ZenohPublisher:
             logger.exception("sweep cloud failed")
             return
         self.put(TOPIC_TAM_SWEEP, cloud)
+
+    def publish_path(self, path: RefinedPath) -> None:
+        """``/tam/path``: the refined poses of the interval a sweep settled, stamped with its
+        end, in ``odom``."""
+        try:
+            poses = [
+                conv.pose_stamped_msg(int(t), T)
+                for t, T in zip(path.stamps_ns, path.T_odom_base, strict=True)
+            ]
+            header = conv.header(int(path.stamps_ns[-1]), conv.FRAME_ODOM)
+        except Exception:
+            self.stats.topics[TOPIC_TAM_PATH].errors += 1
+            logger.exception("path message failed")
+            return
+        self.put(TOPIC_TAM_PATH, msgs.Path(header=header, poses=poses))
 
     def publish_status(self, status: msgs.DiagnosticArray) -> None:
         self.put(TOPIC_TAM_STATUS, status)

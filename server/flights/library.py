@@ -19,6 +19,7 @@ from server.flights.pull import OnboardPuller, SessionGetter
 from server.flights.recorder import MetadataQuery, Recorder
 from server.flights.repair import repair_folder
 from server.flights.stats import FlightInfo, pose_rows
+from server.flights.trajectory import merge_refined, recorded_spans
 from shared import msgs, se3
 
 log = logging.getLogger(__name__)
@@ -122,10 +123,14 @@ class FlightLibrary:
         return path, path.stat().st_size if flushed is None else flushed
 
     def trajectory(self, flight_id: str) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-        """``(stamps_ns (N,), T_odom_base (N, 4, 4))`` of /tam/pose (header stamps, in order)."""
+        """``(stamps_ns (N,), T_odom_base (N, 4, 4))`` of /tam/pose (header stamps, in order),
+        the refined /tam/path poses in place of it where there are some
+        (:mod:`server.flights.trajectory`)."""
         path = self.path_of(flight_id)
         try:
-            rows = pose_rows(RawLogReader(path))
+            reader = RawLogReader(path)
+            rows = pose_rows(reader)
+            spans = recorded_spans(reader)
         except RawLogError as exc:
             raise FlightError(f"flight {flight_id} cannot be read: {exc}") from None
         table = np.asarray(rows, dtype=np.float64).reshape(-1, 8)
@@ -136,7 +141,8 @@ class FlightLibrary:
         norm = np.linalg.norm(table[:, 4:8], axis=1)
         keep = increasing & np.isfinite(table).all(axis=1) & (norm > se3.MIN_QUATERNION_NORM)
         stamps, table = stamps[keep], table[keep]
-        return stamps, se3.from_translation_quaternion(table[:, 1:4], table[:, 4:8])
+        T = se3.from_translation_quaternion(table[:, 1:4], table[:, 4:8])
+        return merge_refined(stamps, T, spans)
 
     def start_recording(self, drone_id: str) -> str:
         """Operator start; raises :class:`RecordingRefused` below the free-space floor."""

@@ -8,6 +8,13 @@ recording flight, and record the tag into that flight's MCAP as ``/tam/image_tag
 (``std_msgs/msg/String``, the JSON of :meth:`ImageRecord.to_dict` minus the retag history,
 log time = receive time). Uploads are tagged against the whole flight's recorded trajectory
 and get intrinsics from their EXIF focal length (none without one).
+
+About a sweep after the live ``/tam/pose`` the agent sends ``/tam/path``: the final poses of an
+interval (:mod:`server.flights.trajectory`). They go to the same worker, replace the streamed
+poses of that span for tagging, and every recent live image of the drone's recording flight
+exposed inside the span is retagged against them: the change is kept in the record's retag
+history, the new tag recorded as ``/tam/image_tag`` and listeners told. A malformed path is
+counted (``path_malformed``) and ignored.
 """
 
 from __future__ import annotations
@@ -17,7 +24,7 @@ import logging
 import queue
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -25,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.camera.exif import read_exposure
+from server.flights.trajectory import RefinedSpan, merge_refined, path_span
 from server.images.decode import check_jpeg
 from server.images.errors import ImageRejected, ImagesError
 from server.images.exif_intrinsics import read_intrinsics
@@ -33,7 +41,13 @@ from server.images.store import ImageRecord, ImageStore, safe_name
 from server.inspection import ExportImage, ZipEntry
 from shared import camera, msgs, se3, tagging
 from shared.cdr_fields import odometry_stamp_pose
-from shared.topics import TOPIC_CAMERA, TOPIC_IMAGE_TAG, TOPIC_TAM_POSE, TOPIC_TYPES
+from shared.topics import (
+    TOPIC_CAMERA,
+    TOPIC_IMAGE_TAG,
+    TOPIC_TAM_PATH,
+    TOPIC_TAM_POSE,
+    TOPIC_TYPES,
+)
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +56,10 @@ IMAGE_TAG_TYPE = TOPIC_TYPES[TOPIC_IMAGE_TAG]
 POSE_WAIT_S = 1.0
 """A live image waits this long for a pose after its exposure before it is tagged anyway."""
 QUEUE_SIZE = 64
+KEEP_PATHS = 120
+"""Refined paths kept per drone: ~2 min at one a sweep (the pose history holds 60 s)."""
+RECENT_IMAGES = 256
+"""Live images per drone a later ``/tam/path`` may still retag."""
 SOURCE_LIVE = "live"
 SOURCE_UPLOAD = "upload"
 
@@ -95,7 +113,11 @@ class ImageService:
         """The image selected in each flight (gallery click or frustum click): shared view state
         of the 3D scene, not data."""
         self._selection_listeners: tuple[Callable[[str, str], None], ...] = ()
-        self._queue: queue.Queue[tuple[str, int, bytes] | None] = queue.Queue(QUEUE_SIZE)
+        self._paths: dict[str, deque[RefinedSpan]] = {}
+        self._recent: dict[str, deque[tuple[int, str, str]]] = {}
+        """Drone → its latest live images as (exposure ns, flight, name)."""
+        self._paths_lock = threading.Lock()
+        self._queue: queue.Queue[tuple[str, str, int, bytes] | None] = queue.Queue(QUEUE_SIZE)
         self._thread = threading.Thread(target=self._run, name="tam-images", daemon=True)
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -108,7 +130,8 @@ class ImageService:
             self._thread.join(timeout=5.0)
 
     def add_listener(self, callback: ImageListener) -> Callable[[], None]:
-        """``callback(record)`` after every newly stored image (worker or request thread)."""
+        """``callback(record)`` after every newly stored or live-retagged image (worker or
+        request thread)."""
         self._listeners = (*self._listeners, callback)
 
         def remove() -> None:
@@ -138,17 +161,18 @@ class ImageService:
     # -- registry listeners ------------------------------------------------------------------
     def on_raw(self, drone_id: str, topic: str, recv_time_ns: int, raw: bytes) -> None:
         """Registry raw listener (Zenoh thread, must not block): keeps every pose (the ingest's
-        latest-wins slots would skip some under load) and queues camera payloads."""
+        latest-wins slots would skip some under load) and queues camera and path payloads."""
         if topic == TOPIC_TAM_POSE:
             self._add_pose(drone_id, raw)
             return
-        if topic != TOPIC_CAMERA:
+        if topic not in (TOPIC_CAMERA, TOPIC_TAM_PATH):
             return
         try:
-            self._queue.put_nowait((drone_id, recv_time_ns, raw))
+            self._queue.put_nowait((topic, drone_id, recv_time_ns, raw))
         except queue.Full:
-            self.counters["dropped"] += 1
-            log.warning("image queue full: image from %s dropped", drone_id)
+            what = "image" if topic == TOPIC_CAMERA else "path"
+            self.counters["dropped" if topic == TOPIC_CAMERA else "paths_dropped"] += 1
+            log.warning("image queue full: %s from %s dropped", what, drone_id)
 
     def _add_pose(self, drone_id: str, raw: bytes) -> None:
         try:  # every pose, on the Zenoh thread: read the stamp and pose only
@@ -162,11 +186,28 @@ class ImageService:
     # -- live images -------------------------------------------------------------------------
     def _run(self) -> None:
         while (item := self._queue.get()) is not None:
+            topic, drone_id, recv_time_ns, raw = item
             try:
-                self.handle_live(*item)
+                if topic == TOPIC_TAM_PATH:
+                    self.handle_path(drone_id, raw)
+                else:
+                    self.handle_live(drone_id, recv_time_ns, raw)
             except Exception:
                 self.counters["errors"] += 1
-                log.exception("live image failed")
+                log.exception("live %s failed", "path" if topic == TOPIC_TAM_PATH else "image")
+
+    def tagging_poses(self, drone_id: str) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """The drone's recent poses with its refined paths in place of the streamed ones."""
+        stamps, T = self.poses.arrays(drone_id)
+        if stamps.size == 0:
+            return stamps, T
+        with self._paths_lock:
+            spans = [
+                s
+                for s in self._paths.get(drone_id, ())
+                if s[0][-1] >= stamps[0] and s[0][0] <= stamps[-1]
+            ]
+        return merge_refined(stamps, T, spans)
 
     def handle_live(self, drone_id: str, recv_time_ns: int, raw: bytes) -> ImageRecord | None:
         """One received payload → stored, tagged record (None if refused; counted)."""
@@ -192,7 +233,7 @@ class ImageService:
         intrinsics, T_base_camera = self.camera_model(flight_id)
         if stamp_ns > 0:
             self.poses.wait_for(drone_id, stamp_ns, POSE_WAIT_S)
-            stamps, T = self.poses.arrays(drone_id)
+            stamps, T = self.tagging_poses(drone_id)
             tag = tagging.tag_image(
                 stamps, T, stamp_ns, T_base_camera, drone_offline=not self.is_online(drone_id)
             )
@@ -220,9 +261,60 @@ class ImageService:
             return stored
         self.counters["stored"] += 1
         self.counters[f"tag_{tag.quality}"] += 1
+        if tag.stamp_ns is not None:
+            recent = self._recent.setdefault(drone_id, deque(maxlen=RECENT_IMAGES))
+            recent.append((tag.stamp_ns, flight_id, stored.name))
         self._record_tag(stored)
         self._notify(stored)
         return stored
+
+    # -- refined paths -----------------------------------------------------------------------
+    def handle_path(self, drone_id: str, raw: bytes) -> list[tuple[ImageRecord, tagging.TagChange]]:
+        """One ``/tam/path`` payload: kept for tagging, and the recording flight's live images
+        exposed in its span retagged (see the module docstring). Returns the changes."""
+        try:
+            span = path_span(raw)
+        except (msgs.MessageError, ValueError) as exc:
+            self.counters["path_malformed"] += 1
+            log.warning("malformed /tam/path from %s: %s", drone_id, exc)
+            return []
+        self.counters["paths"] += 1
+        self._add_path(drone_id, span)
+        flight_id = self.flights.active_flight(drone_id)
+        t0_ns, t1_ns = int(span[0][0]), int(span[0][-1])
+        due = [
+            name
+            for stamp_ns, flight, name in self._recent.get(drone_id, ())
+            if flight == flight_id and t0_ns <= stamp_ns <= t1_ns
+        ]
+        if flight_id is None or not due:
+            return []
+        stamps, T = self.tagging_poses(drone_id)
+        _, T_base_camera = self.camera_model(flight_id)
+        changes: list[tuple[ImageRecord, tagging.TagChange]] = []
+        for name in due:
+            record = self.store.record(flight_id, name)
+            if record is None or record.tag.reason == tagging.REASON_CLOCK_UNKNOWN:
+                continue
+            change = tagging.retag(record.tag, stamps, T, T_base_camera)
+            if not change.changed:
+                continue
+            updated = record.with_retag(change)
+            self.store.update(updated)
+            self.counters["retagged_live"] += 1
+            self._record_tag(updated)
+            self._notify(updated)
+            changes.append((updated, change))
+        return changes
+
+    def _add_path(self, drone_id: str, span: RefinedSpan) -> None:
+        """Keep a path; one ending before every kept path (a restarted or replayed agent)
+        restarts the drone's paths."""
+        with self._paths_lock:
+            paths = self._paths.setdefault(drone_id, deque(maxlen=KEEP_PATHS))
+            if paths and span[0][-1] < paths[0][0][0]:
+                paths.clear()
+            paths.append(span)
 
     def camera_model(
         self, flight_id: str

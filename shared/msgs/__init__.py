@@ -34,7 +34,7 @@ from shared.msgs.geometry import (
     TwistWithCovariance,
     Vector3,
 )
-from shared.msgs.nav import Odometry, TFMessage
+from shared.msgs.nav import Odometry, Path, TFMessage
 from shared.msgs.schema import schema_text, type_name
 from shared.msgs.sensor import CompressedImage, Imu, JointState, LaserScan, PointCloud2, PointField
 from shared.msgs.spec import REGISTRY, Message
@@ -58,6 +58,7 @@ __all__ = [
     "MessageEncodeError",
     "MessageError",
     "Odometry",
+    "Path",
     "Point",
     "PointCloud2",
     "PointField",

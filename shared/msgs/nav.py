@@ -1,10 +1,15 @@
-"""nav_msgs/Odometry and tf2_msgs/TFMessage."""
+"""nav_msgs/Odometry, nav_msgs/Path and tf2_msgs/TFMessage."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from shared.msgs.geometry import PoseWithCovariance, TransformStamped, TwistWithCovariance
+from shared.msgs.geometry import (
+    PoseStamped,
+    PoseWithCovariance,
+    TransformStamped,
+    TwistWithCovariance,
+)
 from shared.msgs.spec import Message, message
 from shared.msgs.std import Header
 
@@ -26,6 +31,15 @@ class Odometry(Message):
     child_frame_id: str = ""
     pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
     twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+@message("nav_msgs/msg/Path", "std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses")
+@dataclass(slots=True, eq=False)
+class Path(Message):
+    """Poses in ``header.frame_id``, each with its own stamp (oldest first)."""
+
+    header: Header = field(default_factory=Header)
+    poses: list[PoseStamped] = field(default_factory=list)
 
 
 @message("tf2_msgs/msg/TFMessage", "geometry_msgs/TransformStamped[] transforms")

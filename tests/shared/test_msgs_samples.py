@@ -118,6 +118,10 @@ def sample_messages() -> list[Any]:
             pose=msgs.PoseWithCovariance(_pose(), covariance),
             twist=msgs.TwistWithCovariance(msgs.Twist(msgs.Vector3(1, 0, 0)), covariance),
         ),
+        msgs.Path(
+            header=_header("odom", 9),
+            poses=[msgs.PoseStamped(header=_header("odom", k), pose=_pose()) for k in (1, 2, 3)],
+        ),
         msgs.TFMessage(transforms=[_transform_stamped("laser_mount"), _transform_stamped("cam")]),
         msgs.KeyValue(key="rate_hz", value="40.0"),
         msgs.DiagnosticStatus(

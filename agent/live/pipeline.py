@@ -325,6 +325,8 @@ class LivePipeline:
         except Exception:
             logger.exception("sweep sink failed")
         try:
+            if result.revised_first is not None:  # the first sweep's poses, re-deskewed
+                self.on_path(self.refined_path(result.revised_first))
             self.on_path(self.refined_path(result.correction))
         except Exception:
             logger.exception("path sink failed")

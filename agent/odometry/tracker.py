@@ -57,6 +57,9 @@ class SweepResult:
     T_odom_base_end: FloatArray
     cloud_odom: FloatArray  # voxel-downsampled corrected sweep; empty unless asked for
     health: SweepHealth
+    revised_first: SweepCorrection | None = None
+    """On the second sweep: the first sweep's correction after its re-deskew (its poses
+    changed; the first result's correction no longer holds)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,11 +170,12 @@ class LidarOdometry:
         C_initial, had_floor = self._C_initial, self._floor is not None
         self._reset()
         self._C_initial = C_initial  # the leveling (a tilt) is the same to first order...
-        self._process(first, xi_first)  # ...but the floor is refitted to the re-deskewed sweep
+        # ...but the floor is refitted to the re-deskewed sweep
+        revised = self._process(first, xi_first).correction
         self._first = None
         if not had_floor:
             self._floor = None
-        return self._process(second)
+        return dataclasses.replace(self._process(second), revised_first=revised)
 
     def _reset(self) -> None:
         """Back to the state before the first sweep (RO kept)."""

@@ -67,22 +67,25 @@ def _T(path: msgs.Path) -> np.ndarray:
 
 
 def test_paths_run_knot_to_knot_at_50_hz_in_odom(run: Run) -> None:
+    """Previous knot (first: sweep start) → knot; the first sweep's span comes twice, the second
+    time re-deskewed, once the second sweep is in."""
     knots = [(s.correction.t0_ns, s.correction.t1_ns) for s in run.offline.sweeps]
+    expected = [knots[0], *knots[: len(run.paths) - 1]]
     for k, path in enumerate(run.paths):
         stamps = _stamps(path)
         assert path.header.frame_id == "odom"
         assert all(p.header.frame_id == "odom" for p in path.poses)
         assert path.header.stamp.to_ns() == stamps[-1]
         assert np.all(np.diff(stamps) > 0) and len(stamps) <= MAX_PATH_POSES
-        assert (stamps[0], stamps[-1]) == knots[k]  # previous knot (first: sweep start) → knot
-        if k:
+        assert (stamps[0], stamps[-1]) == expected[k]
+        if k > 1:
             assert stamps[0] == _stamps(run.paths[k - 1])[-1]
             assert np.median(np.diff(stamps)) == pytest.approx(PATH_PERIOD_NS, rel=0.05)
 
 
 def test_path_poses_are_the_offline_corrected_poses(run: Run) -> None:
-    """From the second path on (the first sweep is re-deskewed once the second is in, which
-    the first path predates)."""
+    """Every path but the very first, which predates the first sweep's re-deskew (its revision
+    is the second path)."""
     trajectory = run.offline.trajectory
     offline = {int(t): T for t, T in zip(trajectory.stamps_ns, trajectory.T, strict=True)}
     compared = 0

@@ -37,7 +37,13 @@ from server.images.decode import check_jpeg
 from server.images.errors import ImageRejected, ImagesError
 from server.images.exif_intrinsics import read_intrinsics
 from server.images.poses import PoseHistory
-from server.images.store import ImageRecord, ImageStore, safe_name
+from server.images.store import (
+    RETAG_FLIGHT,
+    RETAG_REFINED_PATH,
+    ImageRecord,
+    ImageStore,
+    safe_name,
+)
 from server.inspection import ExportImage, ZipEntry
 from shared import camera, msgs, se3, tagging
 from shared.cdr_fields import odometry_stamp_pose
@@ -299,7 +305,7 @@ class ImageService:
             change = tagging.retag(record.tag, stamps, T, T_base_camera)
             if not change.changed:
                 continue
-            updated = record.with_retag(change)
+            updated = record.with_retag(change, RETAG_REFINED_PATH)
             self.store.update(updated)
             self.counters["retagged_live"] += 1
             self._record_tag(updated)
@@ -413,7 +419,7 @@ class ImageService:
                 continue
             change = tagging.retag(record.tag, stamps, T, T_base_camera)
             if change.changed:
-                updated = record.with_retag(change)
+                updated = record.with_retag(change, RETAG_FLIGHT)
                 self.store.update(updated)
                 changes.append((updated, change))
         return changes

@@ -14,6 +14,7 @@ import logging
 import os
 import re
 import threading
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -96,8 +97,18 @@ class ImageRecord:
         except (KeyError, TypeError, ValueError, TaggingError) as exc:
             raise ImagesError(f"malformed image record: {exc}") from None
 
-    def with_retag(self, change: TagChange) -> ImageRecord:
-        return replace(self, tag=change.tag, retags=(*self.retags, change.to_dict()))
+    def with_retag(self, change: TagChange, cause: str, at_ns: int | None = None) -> ImageRecord:
+        """The record with ``change``'s tag, the change appended to its history with why
+        (:data:`RETAG_REFINED_PATH`, :data:`RETAG_FLIGHT`) and when (ns, wall clock)."""
+        when = time.time_ns() if at_ns is None else at_ns
+        entry = {**change.to_dict(), "cause": cause, "at_ns": when}
+        return replace(self, tag=change.tag, retags=(*self.retags, entry))
+
+
+RETAG_REFINED_PATH = "refined path"
+"""A live image retagged when the agent's ``/tam/path`` covering its exposure arrived."""
+RETAG_FLIGHT = "flight trajectory"
+"""Retagged against the flight's recorded trajectory (export, the retag request)."""
 
 
 def safe_name(original: str | None, fallback: str) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 import zipfile
 
 import numpy as np
@@ -15,6 +16,7 @@ from agent.rawlog import RawLogReader
 from server import inspection
 from server.images.service import TOPIC_IMAGE_TAG
 from shared import camera, msgs, se3, tagging
+from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_CAMERA
 from tests.server.images.conftest import (
     BASE_STAMP_NS,
@@ -116,9 +118,13 @@ def test_tags_are_recomputed_when_the_recorded_trajectory_is_better(
     assert (change["previous_quality"], change["quality"]) == ("extrapolated", "interpolated")
     (after,) = _images(client, flight_id)
     assert after["tag"]["quality"] == "interpolated"
-    assert after["retags"] == [
-        {k: change[k] for k in ("previous_quality", "quality", "moved_m", "turned_deg")}
-    ]
+    (kept,) = after["retags"]
+    assert kept == {
+        **{k: change[k] for k in ("previous_quality", "quality", "moved_m", "turned_deg")},
+        "cause": "flight trajectory",
+        "at_ns": kept["at_ns"],
+    }
+    assert abs(kept["at_ns"] - time.time_ns()) < 60 * NS_PER_S
     expected = se3.compose(T_odom_base_at(exposure_ns), camera.camera_mount())
     np.testing.assert_allclose(after["tag"]["position"], expected[:3, 3], atol=1e-6)
     again = client.post(f"/api/flights/{flight_id}/images/retag").json()

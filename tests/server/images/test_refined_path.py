@@ -101,6 +101,7 @@ def test_a_path_retags_the_live_images_it_covers_and_the_change_is_kept(
     )
     (change,) = image["retags"]
     assert (change["previous_quality"], change["quality"]) == ("interpolated", "interpolated")
+    assert change["cause"] == "refined path"
     assert change["moved_m"] == pytest.approx(np.linalg.norm(BIAS_M), abs=1e-6)
     outside = after[OUTSIDE_NS]  # no path covers it: as streamed, no retag
     assert outside["retags"] == []

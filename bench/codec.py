@@ -1,6 +1,7 @@
-"""Benchmark: encode/decode of a 1081-beam LaserScan, shared.msgs vs mcap_ros2's generic codec.
+"""Benchmark: encode/decode of a 1081-beam LaserScan, shared.msgs vs mcap_ros2's generic codec;
+and the ``/tam/path`` field reader (shared.cdr_fields) vs decoding the whole message.
 
-Run: ``python bench/codec.py [--runs N]``. Prints medians in ms and the ratio (mcap_ros2 / ours).
+Run: ``python bench/codec.py [--runs N]``. Prints medians in ms and the ratios.
 """
 
 from __future__ import annotations
@@ -14,12 +15,15 @@ from typing import Any
 import numpy as np
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-from shared import msgs
+from shared import conversions as conv
+from shared import msgs, se3
+from shared.cdr_fields import path_frame_stamps_poses
 
 HOKUYO_BEAMS = 1081
 HOKUYO_STEP_RAD = np.deg2rad(0.25)
 SCAN_PERIOD_S = 0.025
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+PATH_POSES = 50
 
 
 def _scan() -> msgs.LaserScan:
@@ -84,6 +88,24 @@ def main(runs: int) -> None:
     print(f"{'op':<8}{'shared.msgs ms':>16}{'mcap_ros2 ms':>16}{'ratio':>10}")
     for op, ours_ms, ref_ms in rows:
         print(f"{op:<8}{ours_ms:>16.4f}{ref_ms:>16.4f}{ref_ms / ours_ms:>9.1f}x")
+    path = _path()
+    path_data = msgs.encode(path)
+    fast_ms = _median_ms(lambda: path_frame_stamps_poses(path_data), runs)
+    full_ms = _median_ms(lambda: msgs.decode(msgs.Path, path_data), runs)
+    print(
+        f"/tam/path ({len(path.poses)} poses, {len(path_data)} bytes): field reader "
+        f"{fast_ms:.4f} ms, full decode {full_ms:.4f} ms, {full_ms / fast_ms:.1f}x"
+    )
+
+
+def _path() -> msgs.Path:
+    """A refined path as the agent sends it: one sweep's knot interval at 50 Hz."""
+    stamps = 1_765_000_000_000_000_000 + 20_000_000 * np.arange(PATH_POSES)
+    poses = [
+        conv.pose_stamped_msg(int(t), se3.from_rotvec_translation([0, 0, 0.01 * i], [i, 0, 5]))
+        for i, t in enumerate(stamps)
+    ]
+    return msgs.Path(header=conv.header(int(stamps[-1]), conv.FRAME_ODOM), poses=poses)
 
 
 if __name__ == "__main__":

@@ -116,6 +116,45 @@ def pose_stamped_stamp_pose(data: bytes) -> tuple[int, PoseRow]:
         return msg.header.stamp.to_ns(), _row(msg.pose)
 
 
+def path_frame_stamps_poses(data: bytes) -> tuple[str, list[int], list[PoseRow]]:
+    """``nav_msgs/Path`` → (header frame id, each pose's stamp ns, pose rows): ~6× faster than
+    decoding the message (a 30-min flight's 1,800 refined paths)."""
+    try:
+        if data[:2] != _CDR_LE or len(data) < _HEADER + 12:
+            raise _Unwalkable
+        frame_at = _align(_HEADER + 8, 4)
+        (length,) = _U32.unpack_from(data, frame_at)
+        pos = _skip_string(data, _HEADER + 8)
+        if length == 0 or data[pos - 1] != 0:
+            raise _Unwalkable
+        frame = data[frame_at + 4 : pos - 1].decode("utf-8")
+        pos = _align(pos, 4)
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        if count * (12 + _POSE_BYTES) > len(data) - pos:
+            raise _Unwalkable
+        stamps: list[int] = []
+        rows: list[PoseRow] = []
+        for _ in range(count):
+            pos = _align(pos, 4)
+            sec, nanosec = _STAMP.unpack_from(data, pos)
+            pos = _align(_skip_string(data, pos + 8), 8)
+            rows.append(_POSE.unpack_from(data, pos))
+            stamps.append(sec * NS_PER_S + nanosec)
+            pos += _POSE_BYTES
+        if pos != len(data):
+            raise _Unwalkable
+        return frame, stamps, rows
+    except (_Unwalkable, struct.error, UnicodeDecodeError):
+        msg = msgs.decode(msgs.Path, data)
+        poses = msg.poses
+        return (
+            msg.header.frame_id,
+            [q.header.stamp.to_ns() for q in poses],
+            [_row(q.pose) for q in poses],
+        )
+
+
 def _row(pose: msgs.Pose) -> PoseRow:
     p, q = pose.position, pose.orientation
     return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)

@@ -17,41 +17,31 @@ import numpy.typing as npt
 from agent.rawlog import RawLogReader
 from shared import conversions as conv
 from shared import msgs, se3
-from shared.topics import TOPIC_TAM_PATH, TOPIC_TYPES
+from shared.cdr_fields import path_frame_stamps_poses
+from shared.topics import TOPIC_TAM_PATH
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
 RefinedSpan = tuple[IntArray, FloatArray]
 """One path's ``(stamps_ns (M,) strictly increasing, T_odom_base (M, 4, 4))``."""
-PATH_TYPE = TOPIC_TYPES[TOPIC_TAM_PATH]
 
 
 def path_span(payload: bytes) -> RefinedSpan:
     """The poses of a ``/tam/path`` payload; ``ValueError`` (or :class:`msgs.MessageError`) if
     it does not decode, is empty, not in ``odom``, not strictly increasing or not finite."""
-    msg = msgs.decode(PATH_TYPE, payload)
-    if not msg.poses:
+    frame, stamp_list, row_list = path_frame_stamps_poses(payload)
+    if not stamp_list:
         raise ValueError("a path without poses")
-    if msg.header.frame_id != conv.FRAME_ODOM:
-        raise ValueError(f"a path in {msg.header.frame_id!r}, not {conv.FRAME_ODOM!r}")
-    stamps = np.array([p.header.stamp.to_ns() for p in msg.poses], dtype=np.int64)
+    if frame != conv.FRAME_ODOM:
+        raise ValueError(f"a path in {frame!r}, not {conv.FRAME_ODOM!r}")
+    stamps = np.array(stamp_list, dtype=np.int64)
     if np.any(np.diff(stamps) <= 0):
         raise ValueError("path stamps are not strictly increasing")
-    rows = np.array(
-        [
-            (q.position.x, q.position.y, q.position.z, *_xyzw(q.orientation))
-            for q in (p.pose for p in msg.poses)
-        ],
-        dtype=np.float64,
-    )
+    rows = np.array(row_list, dtype=np.float64)
     norm = np.linalg.norm(rows[:, 3:], axis=1)
     if not (np.isfinite(rows).all() and np.all(norm > se3.MIN_QUATERNION_NORM)):
         raise ValueError("a path pose is not finite or has a zero quaternion")
     return stamps, se3.from_translation_quaternion(rows[:, :3], rows[:, 3:])
-
-
-def _xyzw(q: msgs.Quaternion) -> tuple[float, float, float, float]:
-    return q.x, q.y, q.z, q.w
 
 
 def recorded_spans(reader: RawLogReader) -> list[RefinedSpan]:

@@ -12,6 +12,7 @@ from shared import msgs, se3
 from shared.cdr_fields import (
     joint_stamp_position,
     odometry_stamp_pose,
+    path_frame_stamps_poses,
     pose_stamped_stamp_pose,
 )
 
@@ -51,12 +52,36 @@ def test_pose_fields_equal_the_decoded_message(
         assert fields(msgs.encode(msg)) == (stamp_ns, (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
 
 
+def _path(stamps_ns: list[int], frame: str, pose_frames: list[str]) -> msgs.Path:
+    poses = []
+    for i, (t, pose_frame) in enumerate(zip(stamps_ns, pose_frames, strict=True)):
+        T = se3.from_rotvec_translation([0.0, 0.0, 0.1 * i], [i, -i, 2])
+        pose = conv.pose_stamped_msg(t, T)
+        pose.header.frame_id = pose_frame
+        poses.append(pose)
+    return msgs.Path(header=conv.header(stamps_ns[-1] if stamps_ns else 0, frame), poses=poses)
+
+
+@given(st.lists(stamps, max_size=60), frame_ids, st.data())
+def test_path_fields_equal_the_decoded_message(
+    stamps_ns: list[int], frame: str, data: st.DataObject
+) -> None:
+    pose_frames = data.draw(st.lists(frame_ids, min_size=len(stamps_ns), max_size=len(stamps_ns)))
+    msg = _path(stamps_ns, frame, pose_frames)
+    rows = []
+    for stamped in msg.poses:
+        p, q = stamped.pose.position, stamped.pose.orientation
+        rows.append((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    assert path_frame_stamps_poses(msgs.encode(msg)) == (frame, stamps_ns, rows)
+
+
 @pytest.mark.parametrize(
     ("reader", "msg"),
     [
         (joint_stamp_position, conv.joint_state_msg(1, 0.5, 3.0)),
         (odometry_stamp_pose, conv.odometry_msg(1, np.eye(4), np.zeros(3), np.zeros(3))),
         (pose_stamped_stamp_pose, conv.pose_stamped_msg(1, np.eye(4))),
+        (path_frame_stamps_poses, _path([1, 2, 3], "odom", ["odom"] * 3)),
     ],
 )
 def test_damaged_payloads_fail_as_the_decoder_does(reader: object, msg: msgs.Message) -> None:

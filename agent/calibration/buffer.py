@@ -18,8 +18,10 @@ from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
 
 FloatArray = npt.NDArray[np.float64]
-DEFAULT_KEEP_S = 60.0
-"""Raw history kept (≈ 10 MB: the scans dominate)."""
+DEFAULT_KEEP_S = 180.0
+"""Raw history kept: ≈ 0.5 MB/s as decoded messages (scans dominate), ≈ 100 MB. The motion
+method's σ shrinks as 1/√duration: ≈ 0.08° over 180 s; for ±0.1° at 2σ fly ~6 min and run
+``tam calibrate`` on the onboard log."""
 WANTED = (TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY)
 
 

@@ -14,6 +14,7 @@ from pydantic import BaseModel
 
 from agent.rawlog import RawLogError, RawLogReader
 from server.flights.odometry_cdr import PoseRow, odometry_pose
+from server.flights.readable import readable_messages
 from shared import msgs
 from shared.timeutil import NS_PER_S
 from shared.topics import TOPIC_TAM_POSE
@@ -84,15 +85,7 @@ def path_length_m(positions_xyz: np.ndarray) -> float:
 def pose_rows(reader: RawLogReader) -> list[PoseRow]:
     """Stamp and pose of every readable /tam/pose message of ``reader``, in file order (which
     is receive order for a recorded flight; 3x faster than sorting by log time)."""
-    if TOPIC_TAM_POSE not in reader.topics():
-        return []
-    rows = []
-    for message in reader.raw_messages([TOPIC_TAM_POSE], log_time_order=False):
-        try:
-            rows.append(odometry_pose(message.data))
-        except (msgs.MessageError, ValueError):
-            continue
-    return rows
+    return readable_messages(reader, TOPIC_TAM_POSE, odometry_pose)
 
 
 def pose_positions(reader: RawLogReader) -> np.ndarray:

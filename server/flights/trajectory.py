@@ -15,8 +15,9 @@ import numpy as np
 import numpy.typing as npt
 
 from agent.rawlog import RawLogReader
+from server.flights.readable import readable_messages
 from shared import conversions as conv
-from shared import msgs, se3
+from shared import se3
 from shared.cdr_fields import path_frame_stamps_poses
 from shared.topics import TOPIC_TAM_PATH
 
@@ -46,15 +47,7 @@ def path_span(payload: bytes) -> RefinedSpan:
 
 def recorded_spans(reader: RawLogReader) -> list[RefinedSpan]:
     """Every readable ``/tam/path`` of a log, in file (receive) order; unreadable ones skipped."""
-    if TOPIC_TAM_PATH not in reader.topics():
-        return []
-    spans = []
-    for message in reader.raw_messages([TOPIC_TAM_PATH], log_time_order=False):
-        try:
-            spans.append(path_span(message.data))
-        except (msgs.MessageError, ValueError):
-            continue
-    return spans
+    return readable_messages(reader, TOPIC_TAM_PATH, path_span)
 
 
 def _covered(stamps: IntArray, starts: IntArray, ends: IntArray) -> npt.NDArray[np.bool_]:

@@ -25,7 +25,7 @@ import queue
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
 import numpy as np
@@ -295,23 +295,9 @@ class ImageService:
         ]
         if flight_id is None or not due:
             return []
+        records = [r for r in (self.store.record(flight_id, n) for n in due) if r is not None]
         stamps, T = self.tagging_poses(drone_id)
-        _, T_base_camera = self.camera_model(flight_id)
-        changes: list[tuple[ImageRecord, tagging.TagChange]] = []
-        for name in due:
-            record = self.store.record(flight_id, name)
-            if record is None or record.tag.reason == tagging.REASON_CLOCK_UNKNOWN:
-                continue
-            change = tagging.retag(record.tag, stamps, T, T_base_camera)
-            if not change.changed:
-                continue
-            updated = record.with_retag(change, RETAG_REFINED_PATH)
-            self.store.update(updated)
-            self.counters["retagged_live"] += 1
-            self._record_tag(updated)
-            self._notify(updated)
-            changes.append((updated, change))
-        return changes
+        return self._retag(flight_id, records, stamps, T, RETAG_REFINED_PATH, live=True)
 
     def _add_path(self, drone_id: str, span: RefinedSpan) -> None:
         """Keep a path; one ending before every kept path (a restarted or replayed agent)
@@ -410,18 +396,37 @@ class ImageService:
         """Recompute every image's tag against the flight's recorded trajectory (all poses,
         after any reprocessing); records and returns the changes."""
         stamps, T = self.flights.trajectory(flight_id)
+        if stamps.size == 0:
+            return []
+        records = self.store.records(flight_id)
+        return self._retag(flight_id, records, stamps, T, RETAG_FLIGHT, live=False)
+
+    def _retag(
+        self,
+        flight_id: str,
+        records: Iterable[ImageRecord],
+        stamps_ns: npt.NDArray[np.int64],
+        T_odom_base: npt.NDArray[np.float64],
+        cause: str,
+        live: bool,
+    ) -> list[tuple[ImageRecord, tagging.TagChange]]:
+        """Retag ``records`` against these poses; store and return the changes. ``live``: also
+        record each new tag in the flight's MCAP and tell the listeners (the frustum moves)."""
         _, T_base_camera = self.camera_model(flight_id)
         changes: list[tuple[ImageRecord, tagging.TagChange]] = []
-        for record in self.store.records(flight_id):
+        for record in records:
             if record.tag.stamp_ns is None or record.tag.reason == tagging.REASON_CLOCK_UNKNOWN:
                 continue
-            if stamps.size == 0:
+            change = tagging.retag(record.tag, stamps_ns, T_odom_base, T_base_camera)
+            if not change.changed:
                 continue
-            change = tagging.retag(record.tag, stamps, T, T_base_camera)
-            if change.changed:
-                updated = record.with_retag(change, RETAG_FLIGHT)
-                self.store.update(updated)
-                changes.append((updated, change))
+            updated = record.with_retag(change, cause)
+            self.store.update(updated)
+            if live:
+                self.counters["retagged_live"] += 1
+                self._record_tag(updated)
+                self._notify(updated)
+            changes.append((updated, change))
         return changes
 
     def export(self, flight_id: str) -> tuple[list[ZipEntry], str]:

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -15,6 +13,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from tests.cli.conftest import run_tam
+from tests.integration.processes import tam_command
 
 DURATION_S = 6.0
 
@@ -111,10 +110,8 @@ def test_interrupted_sim_leaves_no_log_that_looks_complete(tmp_path: Path) -> No
     """Ctrl-C mid-simulation: neither the log nor its partial file is left behind."""
     out = tmp_path / "long.mcap"
     partial = tmp_path / "long.mcap.partial"
-    tam = shutil.which("tam")
-    command = [tam] if tam else [sys.executable, "-m", "agent.cli"]
-    args = ["sim", "--duration", "600", "--out", str(out), "--no-progress"]
-    with subprocess.Popen([*command, *args], stdout=subprocess.DEVNULL) as proc:
+    command = tam_command("sim", "--duration", "600", "--out", str(out), "--no-progress")
+    with subprocess.Popen(command, stdout=subprocess.DEVNULL) as proc:
         try:
             deadline = time.monotonic() + 60.0
             while not (partial.exists() and partial.stat().st_size > 100_000):

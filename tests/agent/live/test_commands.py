@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -16,6 +17,7 @@ from tests.agent.live.zenoh_helpers import Router
 DRONE = "c1"
 CONNECT_TIMEOUT_S = 10.0
 QUERY_TIMEOUT_S = 5.0
+DECLARED_WITHIN_S = 10.0
 
 
 def _echo(payload: bytes | None) -> bytes:
@@ -49,10 +51,14 @@ def served() -> Iterator[Router]:
 
 def _query(router: Router, command: str, payload: bytes | None = None) -> zenoh.Reply:
     key = keys.command_key(DRONE, command)
-    for _ in range(20):  # the queryable's declaration reaches the router shortly after connect
+    deadline = time.monotonic() + DECLARED_WITHIN_S
+    while time.monotonic() < deadline:
+        # The queryable's declaration reaches the router shortly after connect (longer on a
+        # loaded machine); until then a query finds no queryable and returns at once, empty.
         replies = list(router.session.get(key, payload=payload, timeout=QUERY_TIMEOUT_S))
         if replies:
             return replies[0]
+        time.sleep(0.05)
     raise AssertionError(f"no reply to {key}")
 
 

@@ -70,9 +70,10 @@ def _errors(data: RawLogData, est: PoseSeries) -> tuple[float, float, float, flo
 
 
 def _sweeps(data: RawLogData) -> list[Sweep]:
-    encoder = EncoderTrack(data.zero_angle_rad, keep_s=0.0)
+    config = TamConfig().registration
+    encoder = EncoderTrack(data.zero_angle_rad, keep_s=0.0, smoothing_s=config.encoder_smoothing_s)
     encoder.append(data.encoder_stamps_ns, data.encoder_raw_rad)
-    assembler = SweepAssembler(encoder, data.T_base_mount, TamConfig().registration)
+    assembler = SweepAssembler(encoder, data.T_base_mount, config)
     return [s for scan in data.scans for s in assembler.add_scan(scan)]
 
 
@@ -121,13 +122,9 @@ def _kiss(
     return PoseSeries(np.asarray(stamps, dtype=np.int64), np.stack(poses)), statistics.median(times)
 
 
-SESSION_2_DEFAULTS = TamConfig.model_validate(
-    {
-        "matching": {"redeskew_first_sweep": False},
-        "mapping": {"keyframe_spacing_m": 1.0},
-    }
-)
-"""The baseline: the configuration before the first sweep's re-deskew and 4 m keyframe spacing."""
+V0_3_DEFAULTS = TamConfig.model_validate({"registration": {"encoder_smoothing_s": 0.0}})
+"""The baseline: the configuration before θ was read from a line through the encoder readings
+(interpolated between the two nearest instead)."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
@@ -136,7 +133,7 @@ def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]
     for name, config in (
         ("TAM odometry", TamConfig(mapping=MappingConfig(enabled=False))),
         ("TAM + mapping", TamConfig()),
-        ("TAM + mapping, v0.2 defaults", SESSION_2_DEFAULTS),
+        ("TAM + mapping, v0.3 defaults", V0_3_DEFAULTS),
     ):
         result = process_log(data, config)
         rows.append(

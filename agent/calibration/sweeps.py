@@ -12,9 +12,10 @@ def log_sweeps(
     data: RawLogData, zero_angle_rad: float, config: RegistrationConfig | None = None
 ) -> list[Sweep]:
     """Every complete half turn of ``data``, its points computed with ``zero_angle_rad``."""
-    encoder = EncoderTrack(zero_angle_rad, keep_s=0.0)
+    config = config or RegistrationConfig()
+    encoder = EncoderTrack(zero_angle_rad, keep_s=0.0, smoothing_s=config.encoder_smoothing_s)
     encoder.append(data.encoder_stamps_ns, data.encoder_raw_rad)
-    assembler = SweepAssembler(encoder, data.T_base_mount, config or RegistrationConfig())
+    assembler = SweepAssembler(encoder, data.T_base_mount, config)
     out: list[Sweep] = []
     for scan in data.scans:
         out.extend(assembler.add_scan(scan))

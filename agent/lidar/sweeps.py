@@ -81,8 +81,8 @@ def register_sweep(
 class SweepAssembler:
     """Collects scans (live or offline) and emits a :class:`Sweep` at every half turn of θ.
 
-    Scans wait until the encoder covers their last beam, so scans and encoder samples may arrive
-    in any interleaving.
+    Scans wait until the encoder's readings reach a smoothing window past their last beam, so
+    scans and encoder samples may arrive in any interleaving and θ is the same live and offline.
     """
 
     def __init__(
@@ -113,8 +113,7 @@ class SweepAssembler:
         while self._waiting:
             scan = self._waiting[0]
             last_beam_ns = scan.stamp_ns + int(scan.ranges_m.shape[0] * scan.beam_period_ns)
-            latest = self.encoder.latest_ns
-            if latest is None or latest < last_beam_ns:
+            if not self.encoder.settled(last_beam_ns):
                 break
             self._waiting.popleft()
             if not self.encoder.covers(scan.stamp_ns):

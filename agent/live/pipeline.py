@@ -159,7 +159,9 @@ class LivePipeline:
         self.on_pose = on_pose
         self.on_sweep = on_sweep
         self.on_path = on_path
-        self._encoder = EncoderTrack(zero_angle_rad)
+        self._encoder = EncoderTrack(
+            zero_angle_rad, smoothing_s=config.registration.encoder_smoothing_s
+        )
         self._zero_angle_rad = float(zero_angle_rad)  # requested; the worker adopts it
         self.latest_sweep: SweepSnapshot | None = None
         self._odometry = LidarOdometry(

@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from agent.lidar.encoder import ENCODER_SMOOTHING_S
 from shared.errors import TamError
 
 
@@ -25,6 +26,12 @@ class _Section(BaseModel):
 class RegistrationConfig(_Section):
     """Scan → points → features (thesis ch. 7)."""
 
+    encoder_smoothing_s: float = Field(
+        ENCODER_SMOOTHING_S,
+        ge=0.0,
+        description="θ from a line fitted to the servo readings this far either side of a beam "
+        "(averages the encoder's 0.088° ticks out; 0: interpolate between readings)",
+    )
     min_range_m: float = Field(0.5, description="ranges below are the airframe: dropped")
     max_range_m: float = Field(30.0, description="ranges above are treated as no return")
     window: int = Field(7, description="smoothness window of eq. 7-1 (odd, beams)")

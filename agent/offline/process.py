@@ -44,7 +44,9 @@ class ProcessResult:
 def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) -> ProcessResult:
     """Run the TAM pipeline over a loaded raw log."""
     started = time.perf_counter()
-    encoder = EncoderTrack(data.zero_angle_rad, keep_s=0.0)
+    encoder = EncoderTrack(
+        data.zero_angle_rad, keep_s=0.0, smoothing_s=config.registration.encoder_smoothing_s
+    )
     encoder.append(data.encoder_stamps_ns, data.encoder_raw_rad)
     assembler = SweepAssembler(encoder, data.T_base_mount, config.registration)
     odometry = LidarOdometry(config)

@@ -318,6 +318,12 @@ class LivePipeline:
             self._odometry.ro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
 
     def _process(self, sweep: Sweep) -> None:
+        if self._odometry.seeds_badly(sweep):
+            logger.info(
+                "first sweep covers %d scans of a half turn: the next one seeds the map",
+                sweep.scan_count,
+            )
+            return
         result = self._odometry.process(sweep)
         self._correction = result.correction
         self.latest_health = result.health

@@ -77,6 +77,13 @@ class MatchingConfig(_Section):
         description="re-deskew the first sweep with the second sweep's correction rate (else "
         "it keeps RO's drift over its second, and so does the map built on it)",
     )
+    min_first_sweep_fraction: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="the sweep that seeds the map must cover this fraction of a half turn (a log "
+        "or a flight often starts mid-sweep: a few scans fix the frame's yaw badly)",
+    )
     degeneracy_sigma_m: float = Field(
         0.02,
         description="directions the data fix worse than this σ (m, or rad at 1 m) keep RO",

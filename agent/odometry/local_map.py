@@ -70,14 +70,14 @@ class KeyframeMap:
                 return False
         return True
 
-    def insert(
-        self, T_odom_base: FloatArray, corners: FloatArray, surfaces: OrganizedCloud
-    ) -> None:
-        self.keyframes.append(Keyframe(T_odom_base, corners, surfaces))
+    def insert(self, keyframe: Keyframe) -> None:
+        """Add ``keyframe`` (the sweep object itself: :meth:`nearest` leaves it out by identity
+        while it is also the previous sweep)."""
+        self.keyframes.append(keyframe)
         if len(self.keyframes) > self.config.unfrozen_keyframes:
             self.keyframes[-self.config.unfrozen_keyframes - 1].surfaces.freeze()
         if len(self.keyframes) > self.config.max_keyframes:
-            d = self._distances(T_odom_base[:3, 3])
+            d = self._distances(keyframe.T_odom_base[:3, 3])
             del self.keyframes[int(np.argmax(d))]
 
     def nearest(self, position: FloatArray, exclude: Keyframe | None = None) -> list[Keyframe]:

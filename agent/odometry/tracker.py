@@ -134,6 +134,17 @@ class LidarOdometry:
         """RO must cover the sweep's last beam before it can be processed."""
         return len(self.ro) >= 2 and self.ro.last_ns >= sweep.t1_ns
 
+    def seeds_badly(self, sweep: Sweep) -> bool:
+        """A first sweep covering less than ``matching.min_first_sweep_fraction`` of a half turn
+        (the flight or the log started mid-sweep): it would seed the map, and so fix the frame,
+        from a narrow wedge of the hangar (5 scans left a whole orbit 0.1° off in yaw). Skip it;
+        the next one starts the odometry."""
+        if self.corrections:
+            return False
+        theta = sweep.theta_rad[:, 0]
+        covered = abs(float(theta[-1] - theta[0])) / np.pi if theta.size > 1 else 0.0
+        return covered < self.config.matching.min_first_sweep_fraction
+
     def process(self, sweep: Sweep) -> SweepResult:
         """Correct one sweep (sweeps in time order, RO covering each: :meth:`ready_for`)."""
         started = time.perf_counter()
@@ -268,7 +279,7 @@ class LidarOdometry:
             self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
-            self._map.insert(self._previous.T_odom_base, corners_odom, self._previous.surfaces)
+            self._map.insert(self._previous)
         elapsed_ms = (time.perf_counter() - started) * 1e3
         health = SweepHealth(
             correspondences=result.correspondences if result else 0,

@@ -54,7 +54,7 @@ def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) 
     results: list[SweepResult] = []
     for scan in tqdm(data.scans, unit="scan", disable=not progress, desc="processing"):
         for sweep in assembler.add_scan(scan):
-            if odometry.ready_for(sweep):
+            if odometry.ready_for(sweep) and not odometry.seeds_badly(sweep):
                 results.append(odometry.process(sweep))
     trajectory = PoseSeries(data.ro.stamps_ns, odometry.corrected_poses(data.ro.stamps_ns))
     elapsed = time.perf_counter() - started

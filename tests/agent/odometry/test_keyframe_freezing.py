@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from agent.odometry.config import MappingConfig
-from agent.odometry.local_map import KeyframeMap
+from agent.odometry.local_map import Keyframe, KeyframeMap
 from agent.odometry.organized import OrganizedCloud
 
 SCANS, BEAMS = 40, 540
@@ -61,6 +61,22 @@ def test_the_map_freezes_all_but_its_newest_keyframes() -> None:
     for i in range(5):
         T = np.eye(4)
         T[0, 3] = 10.0 * i
-        keyframes.insert(T, np.zeros((0, 3)), OrganizedCloud(_grid(i)))
+        keyframes.insert(Keyframe(T, np.zeros((0, 3)), OrganizedCloud(_grid(i))))
     frozen = [k.surfaces.grid is None for k in keyframes.keyframes]
     assert frozen == [True, True, True, False, False]
+
+
+def test_the_previous_sweep_is_not_matched_twice_once_it_is_a_keyframe() -> None:
+    """The tracker matches the previous sweep and the nearest keyframes; when the previous sweep
+    has just become a keyframe, it must not also come back as one of those (double weight)."""
+    keyframes = KeyframeMap(MappingConfig(match_keyframes=2))
+    inserted = []
+    for i in range(4):
+        T = np.eye(4)
+        T[0, 3] = 4.0 * i
+        inserted.append(Keyframe(T, np.zeros((0, 3)), OrganizedCloud(_grid(i))))
+        keyframes.insert(inserted[-1])
+    previous = inserted[-1]
+    near = keyframes.nearest(previous.T_odom_base[:3, 3], exclude=previous)
+    assert [k is previous for k in near] == [False, False]
+    assert near[0] is inserted[2] and near[1] is inserted[1]

@@ -93,3 +93,25 @@ def test_first_sweep_does_not_bake_ro_drift_into_the_frame() -> None:
     assert rot_off > 0.3  # half a sweep of 1°/s RO yaw drift: the test can fail
     assert rot_on < 0.3 * rot_off
     assert pos_on < 0.5 * pos_off
+
+
+def test_a_first_sweep_of_a_few_scans_does_not_seed_the_map() -> None:
+    """A log or flight that starts mid-sweep begins with a sliver of a half turn: too narrow a
+    wedge to fix the frame, so the odometry waits for the next sweep; only the first is judged."""
+    import dataclasses
+
+    scans, enc_t, enc_raw = simulate_scans(truth, 130, noise_m=0.005, seed=3)
+    encoder = EncoderTrack()
+    encoder.append(enc_t, enc_raw)
+    config = TamConfig()
+    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
+    sweeps = [s for scan in scans for s in assembler.add_scan(scan)]
+    sliver = dataclasses.replace(sweeps[0], theta_rad=sweeps[0].theta_rad[:5])
+    odom = LidarOdometry(config)
+    ro_t = START_NS + np.arange(0, 3_500_000_000, 10_000_000)
+    odom.ro.append(ro_t, truth(ro_t))
+    assert odom.seeds_badly(sliver) and not odom.seeds_badly(sweeps[0])
+    loose = LidarOdometry(TamConfig.model_validate({"matching": {"min_first_sweep_fraction": 0}}))
+    assert not loose.seeds_badly(sliver)
+    odom.process(sweeps[0])
+    assert not odom.seeds_badly(sliver)  # later sweeps are never skipped

@@ -122,9 +122,9 @@ def _kiss(
     return PoseSeries(np.asarray(stamps, dtype=np.int64), np.stack(poses)), statistics.median(times)
 
 
-V0_3_DEFAULTS = TamConfig.model_validate({"registration": {"encoder_smoothing_s": 0.0}})
-"""The baseline: the configuration before θ was read from a line through the encoder readings
-(interpolated between the two nearest instead)."""
+THETA_INTERPOLATED = TamConfig.model_validate({"registration": {"encoder_smoothing_s": 0.0}})
+"""The baseline: θ interpolated between the two nearest encoder readings, as up to v0.3 (instead
+of read from a parabola fitted over ±0.25 s of them)."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
@@ -133,7 +133,7 @@ def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]
     for name, config in (
         ("TAM odometry", TamConfig(mapping=MappingConfig(enabled=False))),
         ("TAM + mapping", TamConfig()),
-        ("TAM + mapping, v0.3 defaults", V0_3_DEFAULTS),
+        ("TAM + mapping, θ interpolated", THETA_INTERPOLATED),
     ):
         result = process_log(data, config)
         rows.append(

@@ -1,12 +1,13 @@
 """Servo encoder track: unwraps the raw encoder angle and gives θ at any beam time.
 
-θ is read from a straight line fitted to the readings within ``smoothing_s`` either side of the
+θ is read from a parabola fitted to the readings within ``smoothing_s`` either side of the
 beam's time, not interpolated between the two nearest: the MX-28 reports whole ticks (0.088°),
 and each reading's rounding, carried into the scan lines near it, turns every sweep by a few
 hundredths of a degree about the spin axis, which is yaw. On the simulator that was most of the
-odometry's heading error (the frame error the tags carry). The servo spins at a near-constant
-rate, so a line over ±0.25 s (~75 readings) averages the rounding out and bends with the speed's
-slow ripple by well under 0.01°.
+odometry's heading error (the frame error the tags carry). Over ±0.25 s (~75 readings) the fit
+averages the rounding out (θ error 0.02° → 0.004° RMS); a parabola rather than a line, because
+a line bends with the speed's slow ripple and leaves an error that does not average out over a
+sweep (0.004° at ±0.25 s, against the ~0.002° floor).
 """
 
 from __future__ import annotations
@@ -19,15 +20,16 @@ IntArray = npt.NDArray[np.int64]
 
 TWO_PI = 2.0 * np.pi
 ENCODER_SMOOTHING_S = 0.25
-"""Default half window of the line θ is read from (0: interpolate between readings)."""
-MIN_FIT_READINGS = 3
+"""Default half window of the fit θ is read from (0: interpolate between readings)."""
+MIN_SIDE_READINGS = 3
+"""Readings needed on each side of a beam within the window for the fit (else interpolated)."""
 
 
 class EncoderTrack:
     """Unwrapped servo angle over time. Raw positions may wrap at 2π or count turns (DESIGN §4).
 
-    Samples are appended in time order; θ = unwrapped encoder angle + zero angle, read from a line
-    fitted over ``smoothing_s`` either side (see the module docstring).
+    Samples are appended in time order; θ = unwrapped encoder angle + zero angle, read from a
+    parabola fitted over ``smoothing_s`` either side (see the module docstring).
     """
 
     def __init__(
@@ -74,46 +76,50 @@ class EncoderTrack:
         return bool(self._t_ns.size >= 2 and self._t_ns[0] <= t_ns <= self._t_ns[-1])
 
     def settled(self, t_ns: int) -> bool:
-        """Readings reach a smoothing window past ``t_ns``: θ there will not change any more
-        (live and offline read the same θ)."""
-        latest = self.latest_ns
-        return latest is not None and latest >= t_ns + self.smoothing_ns
+        """Readings reach a smoothing window past the first reading at or after ``t_ns``: θ
+        there will not change any more (live and offline read the same θ)."""
+        j = int(np.searchsorted(self._t_ns, t_ns))
+        return j < self._t_ns.size and self._t_ns[-1] >= self._t_ns[j] + self.smoothing_ns
 
     def theta_rad(self, t_ns: npt.ArrayLike) -> FloatArray:
-        """θ (laser rotation about the mount x axis) at ``t_ns``: the local line fit (or, where
-        fewer than three readings are in the window, linear interpolation)."""
+        """θ (laser rotation about the mount x axis) at ``t_ns``: interpolated between the
+        readings' fitted angles (or their raw ones with ``smoothing_s`` 0)."""
         t = np.asarray(t_ns, dtype=np.int64)
-        theta = self._interpolated(t)
-        if self.smoothing_ns > 0 and t.size and self._t_ns.size >= MIN_FIT_READINGS:
-            theta = self._line_fit(t, theta)
+        if self.smoothing_ns == 0 or t.size == 0 or self._t_ns.size < 2:
+            return self._interpolate(t, 0, self._t_ns.size - 1, self._angle_rad)
+        j0 = max(int(np.searchsorted(self._t_ns, t.min(), side="right")) - 1, 0)
+        j1 = min(int(np.searchsorted(self._t_ns, t.max())), self._t_ns.size - 1)
+        return self._interpolate(t, j0, j1, self._fitted(j0, j1))
+
+    def coarse_theta_rad(self, t_ns: int) -> float:
+        """θ interpolated between the raw readings (within half a tick): cheap, for grouping
+        scans into half turns."""
+        return float(self._interpolate(np.asarray(t_ns), 0, self._t_ns.size - 1, self._angle_rad))
+
+    def _interpolate(self, t: IntArray, j0: int, j1: int, angle_rad: FloatArray) -> FloatArray:
+        """Linear interpolation between readings ``j0..j1`` (``angle_rad`` holds theirs)."""
+        ref = self._t_ns[j0]
+        stamps = (self._t_ns[j0 : j1 + 1] - ref).astype(np.float64)
+        theta = np.interp((t - ref).astype(np.float64), stamps, angle_rad[: j1 - j0 + 1])
         return theta + self.zero_angle_rad
 
-    def _interpolated(self, t: IntArray) -> FloatArray:
-        ref = self._t_ns[0]
-        return np.interp(
-            (t - ref).astype(np.float64), (self._t_ns - ref).astype(np.float64), self._angle_rad
-        )
-
-    def _line_fit(self, t: IntArray, fallback: FloatArray) -> FloatArray:
-        """Least-squares line through the readings within ±``smoothing_ns`` of each time, from
-        prefix sums over the readings the query spans (relative to the first: well conditioned)."""
-        w = self.smoothing_ns
-        lo = int(np.searchsorted(self._t_ns, t.min() - w))
-        hi = int(np.searchsorted(self._t_ns, t.max() + w, side="right"))
-        ts = (self._t_ns[lo:hi] - self._t_ns[lo]).astype(np.float64) * 1e-9
-        a = self._angle_rad[lo:hi] - self._angle_rad[lo]
-        sums = np.zeros((5, ts.size + 1))
-        np.cumsum(np.stack([np.ones_like(ts), ts, a, ts * ts, ts * a]), axis=1, out=sums[:, 1:])
-        tq = ((t - self._t_ns[lo]).astype(np.float64) * 1e-9).reshape(-1)
-        half = w * 1e-9
-        i0 = np.searchsorted(ts, tq - half)
-        i1 = np.searchsorted(ts, tq + half, side="right")
-        n, s_t, s_a, s_tt, s_ta = sums[:, i1] - sums[:, i0]
-        enough = n >= MIN_FIT_READINGS
-        n = np.maximum(n, 1.0)
-        mean_t, mean_a = s_t / n, s_a / n
-        var_t = s_tt / n - mean_t**2
-        enough &= var_t > 0
-        slope = (s_ta / n - mean_t * mean_a) / np.where(enough, var_t, 1.0)
-        fitted = mean_a + slope * (tq - mean_t) + self._angle_rad[lo]
-        return np.where(enough, fitted, fallback.reshape(-1)).reshape(fallback.shape)
+    def _fitted(self, j0: int, j1: int) -> FloatArray:
+        """Angle of readings ``j0..j1`` from a least-squares parabola through the readings within
+        ±``smoothing_s`` of each, centred on it (a reading without ``MIN_SIDE_READINGS`` on each
+        side in its window keeps its raw value: a gap is never bridged by extrapolation)."""
+        stamps, angles = self._t_ns, self._angle_rad
+        at = np.arange(j0, j1 + 1)
+        first = np.searchsorted(stamps, stamps[at] - self.smoothing_ns)
+        stop = np.searchsorted(stamps, stamps[at] + self.smoothing_ns, side="right")
+        cols = first[:, None] + np.arange(int((stop - first).max()))[None, :]
+        inside = cols < stop[:, None]
+        cols = np.minimum(cols, stamps.size - 1)
+        x = np.where(inside, (stamps[cols] - stamps[at, None]) * 1e-9, 0.0)
+        y = np.where(inside, angles[cols] - angles[at, None], 0.0)
+        powers = inside[None] * x[None] ** np.arange(5)[:, None, None]  # (5, R, K)
+        m = powers.sum(axis=2)
+        A = np.stack([m[0:3], m[1:4], m[2:5]]).transpose(2, 0, 1)  # (R, 3, 3)
+        b = (powers[:3] * y[None]).sum(axis=2).T[..., None]  # (R, 3, 1)
+        both_sides = (at - first >= MIN_SIDE_READINGS) & (stop - at - 1 >= MIN_SIDE_READINGS)
+        A[~both_sides], b[~both_sides] = np.eye(3), 0.0
+        return angles[at] + np.linalg.solve(A, b)[:, 0, 0]

@@ -118,7 +118,7 @@ class SweepAssembler:
             self._waiting.popleft()
             if not self.encoder.covers(scan.stamp_ns):
                 continue  # scan from before the first encoder sample: no angle for it
-            index = int(np.floor(float(self.encoder.theta_rad(scan.stamp_ns)) / HALF_TURN_RAD))
+            index = int(np.floor(self.encoder.coarse_theta_rad(scan.stamp_ns) / HALF_TURN_RAD))
             if self._current_index is not None and index != self._current_index:
                 if len(self._current) >= 2:
                     done.append(

@@ -29,20 +29,29 @@ def _true_theta(servo: ServoModel, track: EncoderTrack, t_ns: np.ndarray) -> np.
     return servo.angle(t_ns / NS) + turns + track.zero_angle_rad
 
 
-def test_line_fit_averages_the_tick_rounding_that_interpolation_keeps() -> None:
-    servo, stamps, raw = _servo_readings(6.0)
-    fitted, interpolated = EncoderTrack(0.3), EncoderTrack(0.3, smoothing_s=0.0)
+def test_local_fit_averages_the_tick_rounding_that_interpolation_keeps() -> None:
+    servo, stamps, raw = _servo_readings(30.0)
+    fitted = EncoderTrack(0.3, keep_s=0.0)
+    interpolated = EncoderTrack(0.3, keep_s=0.0, smoothing_s=0.0)
     for track in (fitted, interpolated):
         track.append(stamps, raw)
-    beams = np.arange(1 * NS, 5 * NS, 97_003)  # away from the ends
-    err_fit = np.degrees(np.abs(fitted.theta_rad(beams) - _true_theta(servo, fitted, beams)))
-    err_int = np.degrees(
-        np.abs(interpolated.theta_rad(beams) - _true_theta(servo, interpolated, beams))
-    )
+    beams = np.arange(1 * NS, 29 * NS, 1_000_003)  # a beam a millisecond, away from the ends
+
+    def error_deg(track: EncoderTrack) -> np.ndarray:
+        return np.degrees(track.theta_rad(beams) - _true_theta(servo, track, beams))
+
+    err_fit, err_int = error_deg(fitted), error_deg(interpolated)
     tick_deg = np.degrees(ENCODER_TICK_RAD)
-    assert err_int.max() > 0.3 * tick_deg  # rounding is there to remove: the test can fail
-    assert err_fit.max() < 0.15 * tick_deg
-    assert np.sqrt(np.mean(err_fit**2)) < 0.2 * np.sqrt(np.mean(err_int**2))
+    assert np.abs(err_int).max() > 0.3 * tick_deg  # rounding is there to remove: can fail
+    assert np.abs(err_fit).max() < 0.25 * tick_deg
+    assert np.sqrt(np.mean(err_fit**2)) < 0.3 * np.sqrt(np.mean(err_int**2))
+
+    # ...and adds no error that survives a sweep's averaging (a line would: it bends with the
+    # speed's slow ripple)
+    def sweep_scale_rms(err: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.convolve(err, np.ones(1000) / 1000, "valid") ** 2)))
+
+    assert sweep_scale_rms(err_fit) < 1.2 * sweep_scale_rms(err_int)
 
 
 def test_exact_readings_are_reproduced_and_sparse_ones_interpolated() -> None:
@@ -55,18 +64,20 @@ def test_exact_readings_are_reproduced_and_sparse_ones_interpolated() -> None:
     np.testing.assert_allclose(theta, 0.6 + np.pi * t / NS, atol=1e-9)
 
     sparse = EncoderTrack(smoothing_s=0.25)
-    sparse.append([0, NS], [0.0, 1.0])  # two readings: no line to fit, interpolated
+    sparse.append([0, NS], [0.0, 1.0])  # two readings: nothing to fit, interpolated
     assert float(sparse.theta_rad(NS // 4)) == pytest.approx(0.25)
     with pytest.raises(ValueError, match="smoothing_s"):
         EncoderTrack(smoothing_s=-0.1)
 
 
 def test_theta_settles_a_window_after_the_beam() -> None:
+    """θ at t is final once the readings reach a window past the first reading at or after t."""
     track = EncoderTrack(smoothing_s=0.25)
     assert not track.settled(0)
-    track.append([0, NS // 2], [0.0, 0.5])
-    assert track.settled(NS // 4) and not track.settled(NS // 4 + 1)
-    assert EncoderTrack(smoothing_s=0.0).settled(0) is False  # no readings at all
+    track.append([0, NS // 2, NS], [0.0, 0.5, 1.0])
+    assert track.settled(NS // 4)  # next reading 0.5 s, readings up to 1 s ≥ 0.75 s
+    assert not track.settled(NS // 2 + 1)  # next reading 1 s: needs 1.25 s
+    assert not track.settled(NS + 1)  # no reading after it yet
 
 
 def test_live_and_offline_assembly_read_the_same_theta() -> None:

@@ -333,8 +333,8 @@ class LivePipeline:
         except Exception:
             logger.exception("sweep sink failed")
         try:
-            if result.revised_first is not None:  # the first sweep's poses, re-deskewed
-                self.on_path(self.refined_path(result.revised_first))
+            for revised in result.revised:  # the bootstrap's sweeps, after the re-deskew
+                self.on_path(self.refined_path(revised))
             self.on_path(self.refined_path(result.correction))
         except Exception:
             logger.exception("path sink failed")

@@ -74,8 +74,14 @@ class MatchingConfig(_Section):
     prior_sigma_m: float = Field(0.1, description="RO prior: translation increment σ per sweep")
     redeskew_first_sweep: bool = Field(
         True,
-        description="re-deskew the first sweep with the second sweep's correction rate (else "
+        description="re-deskew the first sweep at the correction's rate measured after it (else "
         "it keeps RO's drift over its second, and so does the map built on it)",
+    )
+    redeskew_rate_sweeps: int = Field(
+        3,
+        ge=1,
+        description="sweeps after the second whose mean correction rate re-deskews the first "
+        "(the sweeps up to then are redone against it; 1: the third sweep's rate)",
     )
     min_first_sweep_fraction: float = Field(
         0.5,

@@ -57,9 +57,9 @@ class SweepResult:
     T_odom_base_end: FloatArray
     cloud_odom: FloatArray  # voxel-downsampled corrected sweep; empty unless asked for
     health: SweepHealth
-    revised_first: SweepCorrection | None = None
-    """On the second sweep: the first sweep's correction after its re-deskew (its poses
-    changed; the first result's correction no longer holds)."""
+    revised: tuple[SweepCorrection, ...] = ()
+    """On the sweep that ends the bootstrap: the corrections of the sweeps before it, redone after
+    the first sweep's re-deskew (their earlier results no longer hold)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,8 +118,8 @@ class LidarOdometry:
     """The first sweep's correction: leveling on the floor (identity if none was found)."""
     _floor: FloorPlane | None = None
     """The floor found by the first sweep, in the corrected frame (a plane target from then on)."""
-    _first: tuple[Sweep, SweepCorrection] | None = None
-    """The first sweep and its RO-only correction, until the second sweep re-deskews it."""
+    _bootstrap: list[tuple[Sweep, SweepCorrection]] = field(default_factory=list)
+    """The sweeps so far and their corrections, until the first one is re-deskewed."""
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
@@ -149,44 +149,46 @@ class LidarOdometry:
         """Correct one sweep (sweeps in time order, RO covering each: :meth:`ready_for`)."""
         started = time.perf_counter()
         result = self._process(sweep)
-        if self._first is not None and self._first[0] is not sweep:
-            result = self._redeskew_first(sweep, result)
+        if self._bootstrap and self._bootstrap[0][0] is not sweep:
+            self._bootstrap.append((sweep, result.correction))
+            if len(self._bootstrap) > 1 + self.config.matching.redeskew_rate_sweeps:
+                result = self._redeskew_first(result)
         health = dataclasses.replace(
             result.health, processing_ms=(time.perf_counter() - started) * 1e3
         )
         return dataclasses.replace(result, health=health)
 
-    def _redeskew_first(self, second: Sweep, result: SweepResult) -> SweepResult:
+    def _redeskew_first(self, result: SweepResult) -> SweepResult:
         """The first sweep has no earlier knot, so it was deskewed with RO alone and carries RO's
         drift over its second (the FC's velocity and yaw-rate bias: ~1 cm, ~0.04°), which every
-        later sweep and keyframe inherits. Once the second sweep has measured the correction's
-        rate, extrapolate that rate back over the first sweep, re-deskew it and redo the second
-        against it (the frame stays anchored at the first beam)."""
-        assert self._first is not None
-        first, first_correction = self._first
-        self._first = None
+        later sweep and keyframe inherits. Once the sweeps after it have measured the
+        correction's rate, extrapolate that rate back over the first sweep, re-deskew it and
+        redo the others against it (the frame stays anchored at the first beam). The second
+        sweep's own rate is not used: matched against the unrevised first sweep (often a partial
+        one) it sees only part of the drift."""
+        (first, first_correction), *later = self._bootstrap
+        self._bootstrap = []
         if not self.config.matching.redeskew_first_sweep:
             return result
-        xi_first = _same_rate(
-            result.correction,
-            first_correction.t1_ns - first_correction.t0_ns,
-            first_correction.pivot,
-        )
+        span = first_correction.t1_ns - first_correction.t0_ns
+        rates = [_same_rate(c, span, first_correction.pivot) for _, c in later[1:]]
+        xi_first = np.mean(rates, axis=0)
         prior = self.config.matching
         if np.linalg.norm(xi_first[:3]) > 3 * prior.prior_sigma_rad or (
             np.linalg.norm(xi_first[3:]) > 3 * prior.prior_sigma_m
         ):
-            logger.warning("second sweep's correction rate is implausible: first sweep kept")
+            logger.warning("the correction's rate after the first sweep is implausible: kept")
             return result
         C_initial, had_floor = self._C_initial, self._floor is not None
         self._reset()
         self._C_initial = C_initial  # the leveling (a tilt) is the same to first order...
         # ...but the floor is refitted to the re-deskewed sweep
-        revised = self._process(first, xi_first).correction
-        self._first = None
+        revised = [self._process(first, xi_first).correction]
         if not had_floor:
             self._floor = None
-        return dataclasses.replace(self._process(second), revised_first=revised)
+        for sweep, _ in later[:-1]:
+            revised.append(self._process(sweep).correction)
+        return dataclasses.replace(self._process(later[-1][0]), revised=tuple(revised))
 
     def _reset(self) -> None:
         """Back to the state before the first sweep (RO kept)."""
@@ -258,7 +260,7 @@ class LidarOdometry:
 
         correction = SweepCorrection(t_prev, t_knot, C_start, xi, pivot)
         if not self.corrections and xi_forced is None:
-            self._first = (sweep, correction)
+            self._bootstrap = [(sweep, correction)]
         if self.corrections and not self.keep_all_corrections:
             self.corrections.popleft()
         self.corrections.append(correction)

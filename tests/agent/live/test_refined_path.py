@@ -12,6 +12,7 @@ import pytest
 
 from agent.live import LiveAgent, SimSource
 from agent.live.pipeline import MAX_PATH_POSES, PATH_PERIOD_NS
+from agent.odometry.config import TamConfig
 from agent.offline.log_data import load_raw_log
 from agent.offline.process import ProcessResult, process_log
 from shared import conversions as conv
@@ -19,7 +20,9 @@ from shared import msgs, se3
 from shared.topics import TOPIC_TAM_PATH, TOPIC_TAM_POSE, TOPIC_TYPES
 from tests.agent.live.zenoh_helpers import Router, wait_for
 
-N_PATHS = 6
+BOOTSTRAP = 1 + TamConfig().matching.redeskew_rate_sweeps
+"""Sweeps published before the first sweep's re-deskew; then they come again, revised."""
+N_PATHS = 2 * BOOTSTRAP + 2
 DEADLINE_S = 30.0
 SAME_M = 1e-6
 SAME_RAD = 1e-6
@@ -67,10 +70,10 @@ def _T(path: msgs.Path) -> np.ndarray:
 
 
 def test_paths_run_knot_to_knot_at_50_hz_in_odom(run: Run) -> None:
-    """Previous knot (first: sweep start) → knot; the first sweep's span comes twice, the second
-    time re-deskewed, once the second sweep is in."""
+    """Previous knot (first: sweep start) → knot; the bootstrap's sweeps come twice, the second
+    time after the first sweep's re-deskew, once the sweep that ends the bootstrap is in."""
     knots = [(s.correction.t0_ns, s.correction.t1_ns) for s in run.offline.sweeps]
-    expected = [knots[0], *knots[: len(run.paths) - 1]]
+    expected = [*knots[:BOOTSTRAP], *knots]
     for k, path in enumerate(run.paths):
         stamps = _stamps(path)
         assert path.header.frame_id == "odom"
@@ -78,18 +81,18 @@ def test_paths_run_knot_to_knot_at_50_hz_in_odom(run: Run) -> None:
         assert path.header.stamp.to_ns() == stamps[-1]
         assert np.all(np.diff(stamps) > 0) and len(stamps) <= MAX_PATH_POSES
         assert (stamps[0], stamps[-1]) == expected[k]
-        if k > 1:
+        if k not in (0, BOOTSTRAP):  # each run of paths starts at the first sweep's start
             assert stamps[0] == _stamps(run.paths[k - 1])[-1]
             assert np.median(np.diff(stamps)) == pytest.approx(PATH_PERIOD_NS, rel=0.05)
 
 
 def test_path_poses_are_the_offline_corrected_poses(run: Run) -> None:
-    """Every path but the very first, which predates the first sweep's re-deskew (its revision
-    is the second path)."""
+    """Every path but the bootstrap's first ones, which predate the first sweep's re-deskew
+    (their revisions follow)."""
     trajectory = run.offline.trajectory
     offline = {int(t): T for t, T in zip(trajectory.stamps_ns, trajectory.T, strict=True)}
     compared = 0
-    for path in run.paths[1:]:
+    for path in run.paths[BOOTSTRAP:]:
         for t, T in zip(_stamps(path), _T(path), strict=True):
             if int(t) not in offline:  # a knot, between RO samples
                 continue
@@ -97,7 +100,7 @@ def test_path_poses_are_the_offline_corrected_poses(run: Run) -> None:
             assert np.linalg.norm(delta[:3, 3]) < SAME_M
             assert se3.rotation_angle_rad(delta) < SAME_RAD
             compared += 1
-    assert compared >= 40 * (len(run.paths) - 1)
+    assert compared >= 40 * (len(run.paths) - BOOTSTRAP)
 
 
 def test_paths_replace_streamed_poses_that_were_off(run: Run) -> None:
@@ -112,7 +115,7 @@ def test_paths_replace_streamed_poses_that_were_off(run: Run) -> None:
         return np.asarray(xyz)
 
     refined_err, streamed_err, moved = [], [], []
-    for path in run.paths[1:-1]:  # the last one's span may not have been streamed whole
+    for path in run.paths[BOOTSTRAP:-1]:  # the last one's span may not be streamed whole
         stamps, T = _stamps(path), _T(path)
         refined_err.append(np.linalg.norm(T[:, :3, 3] - truth(stamps), axis=1))
         inside = (stream_t >= stamps[0]) & (stream_t <= stamps[-1])

@@ -67,8 +67,9 @@ def test_standing_still_accumulates_no_error() -> None:
     assert all(r.health.still for r in results[2:])
     # The first sweep has no reference: its RO error (half a sweep of drift) stays; after it
     # the pose is held while RO walks off.
-    first, last = results[1], results[-1]
-    T_ro = odom.ro.at(last.correction.t1_ns)[0]
+    # (Final poses: the first sweeps' results are redone once the first sweep is re-deskewed.)
+    first, last = odom.corrected_poses([results[1].correction.t1_ns, results[-1].correction.t1_ns])
+    T_ro = odom.ro.at(results[-1].correction.t1_ns)[0]
     assert np.linalg.norm(T_ro[:3, 3] - POSITION) > 0.1
-    growth = last.T_odom_base_end[:3, 3] - first.T_odom_base_end[:3, 3]
+    growth = last[:3, 3] - first[:3, 3]
     assert np.linalg.norm(growth) < 0.002

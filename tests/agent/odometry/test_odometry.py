@@ -85,9 +85,12 @@ def _frame_error_after_three_sweeps(config: TamConfig) -> tuple[float, float]:
 
 def test_first_sweep_does_not_bake_ro_drift_into_the_frame() -> None:
     """Deskewed with RO alone, the first sweep carries RO's drift over it into the map and every
-    later pose; re-deskewed at the second sweep's measured rate, it does not."""
+    later pose; re-deskewed at the rate the third sweep measures, it does not (three sweeps
+    here: the default waits for the fifth)."""
     off = TamConfig.model_validate({"matching": {"redeskew_first_sweep": False}})
-    on = TamConfig.model_validate({"matching": {"redeskew_first_sweep": True}})
+    on = TamConfig.model_validate(
+        {"matching": {"redeskew_first_sweep": True, "redeskew_rate_sweeps": 1}}
+    )
     pos_off, rot_off = _frame_error_after_three_sweeps(off)
     pos_on, rot_on = _frame_error_after_three_sweeps(on)
     assert rot_off > 0.3  # half a sweep of 1°/s RO yaw drift: the test can fail

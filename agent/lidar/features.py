@@ -97,15 +97,15 @@ def _greedy_pick(score: FloatArray, picks: int, suppression: int) -> BoolArray:
     work = score.copy()
     picked = np.zeros((rows, cols), dtype=bool)
     row_index = np.arange(rows)
-    col_index = np.arange(cols)
+    window = np.arange(-suppression, suppression + 1)
     for _ in range(picks):  # loop over the pick count, not over beams
         best = np.argmax(work, axis=1)
         ok = np.isfinite(work[row_index, best])
         if not ok.any():
             break
         picked[row_index[ok], best[ok]] = True
-        near = np.abs(col_index[None, :] - best[:, None]) <= suppression
-        work[near & ok[:, None]] = -np.inf
+        near = np.clip(best[ok, None] + window, 0, cols - 1)  # the pick and its neighbours
+        work[row_index[ok, None], near] = -np.inf
     return picked
 
 

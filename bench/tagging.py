@@ -12,7 +12,8 @@ the first pose (origin) and by least squares (SE(3), evo's ``-a``), which remove
 error the odometry starts with; the same exposures tagged against the ground-truth poses at
 50 Hz (interpolation error alone); and against RO at 50 Hz.
 
-Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 3] [--out bench/results/tagging.md]``
+Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 … 9] [--out bench/results/tagging.md]``
+(nine seeds by default: one seed's frame error is a random draw of ~0.025°, so three tell little)
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ def render_timing() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=120.0)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 10)))
     parser.add_argument("--every", type=float, default=1.0, help="seconds between exposures")
     parser.add_argument("--out", type=Path, default=Path("bench/results/tagging.md"))
     args = parser.parse_args(argv)

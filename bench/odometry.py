@@ -34,9 +34,9 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from agent.calibration.sweeps import log_sweeps  # noqa: E402
 from agent.evaluation import evaluate  # noqa: E402
-from agent.lidar.encoder import EncoderTrack  # noqa: E402
-from agent.lidar.sweeps import Sweep, SweepAssembler  # noqa: E402
+from agent.lidar.sweeps import Sweep  # noqa: E402
 from agent.odometry.config import MappingConfig, TamConfig  # noqa: E402
 from agent.odometry.pose_track import PoseTrack  # noqa: E402
 from agent.offline.log_data import PoseSeries, RawLogData, load_raw_log  # noqa: E402
@@ -67,14 +67,6 @@ def _errors(data: RawLogData, est: PoseSeries) -> tuple[float, float, float, flo
         report.rpe.translation_m.rmse,
         report.rpe.rotation_deg.rmse,
     )
-
-
-def _sweeps(data: RawLogData) -> list[Sweep]:
-    config = TamConfig().registration
-    encoder = EncoderTrack(data.zero_angle_rad, keep_s=0.0, smoothing_s=config.encoder_smoothing_s)
-    encoder.append(data.encoder_stamps_ns, data.encoder_raw_rad)
-    assembler = SweepAssembler(encoder, data.T_base_mount, config)
-    return [s for scan in data.scans for s in assembler.add_scan(scan)]
 
 
 def _deskewed_frames(data: RawLogData, sweeps: list[Sweep]) -> list[tuple[int, np.ndarray]]:
@@ -141,7 +133,8 @@ def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]
         )
     if not kiss:
         return rows
-    frames = _deskewed_frames(data, _sweeps(data))
+    sweeps = log_sweeps(data, data.zero_angle_rad, TamConfig().registration)
+    frames = _deskewed_frames(data, sweeps)
     for name, prior in (("KISS-ICP", False), ("KISS-ICP + RO prior", True)):
         traj, ms = _kiss(data, frames, prior)
         rows.append(Row(name, scenario, seed, *_errors(data, traj), ms))

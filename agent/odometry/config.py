@@ -29,8 +29,8 @@ class RegistrationConfig(_Section):
     encoder_smoothing_s: float = Field(
         ENCODER_SMOOTHING_S,
         ge=0.0,
-        description="θ from a line fitted to the servo readings this far either side of a beam "
-        "(averages the encoder's 0.088° ticks out; 0: interpolate between readings)",
+        description="θ from a parabola fitted to the servo readings this far either side of a "
+        "beam (averages the encoder's 0.088° ticks out; 0: interpolate between readings)",
     )
     min_range_m: float = Field(0.5, description="ranges below are the airframe: dropped")
     max_range_m: float = Field(30.0, description="ranges above are treated as no return")

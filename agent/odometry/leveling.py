@@ -95,12 +95,26 @@ def fit_floor(
     return FloorPlane(normal, offset, config.floor_band_m)
 
 
-def leveling_correction(normal_up: FloatArray, pivot_xyz: FloatArray) -> FloatArray:
-    """4×4 rotation about ``pivot_xyz`` taking ``normal_up`` to +z by the shortest arc (no yaw)."""
+def leveling_correction(
+    normal_up: FloatArray, pivot_xyz: FloatArray, R_odom_base: FloatArray | None = None
+) -> FloatArray:
+    """4×4 rotation about ``pivot_xyz`` taking ``normal_up`` to +z.
+
+    With the drone's attitude ``R_odom_base`` it keeps the heading of the drone's nose (base_link
+    x projected on the floor): the FC's yaw, which leveling must not change. An attitude filter's
+    tilt error is a roll/pitch error of the body, so on a pitched drone (3–4° while it
+    accelerates) the shortest arc, which has no vertical component in ``odom``, would turn the
+    nose by tilt error × sin(pitch): 0.02° for 0.3° at 3.6°, 1.4 cm at 40 m. Without an attitude:
+    the shortest arc.
+    """
     axis = np.cross(normal_up, [0.0, 0.0, 1.0])
     angle = float(np.arctan2(np.linalg.norm(axis), normal_up[2]))
     norm = np.linalg.norm(axis)
     R = Rotation.from_rotvec(axis / norm * angle).as_matrix() if norm > 0 else np.eye(3)
+    if R_odom_base is not None:
+        nose, nose_level = R_odom_base[:, 0], R @ R_odom_base[:, 0]
+        turned = np.arctan2(nose_level[1], nose_level[0]) - np.arctan2(nose[1], nose[0])
+        R = Rotation.from_rotvec([0.0, 0.0, -turned]).as_matrix() @ R
     C = np.eye(4)
     C[:3, :3] = R
     C[:3, 3] = pivot_xyz - R @ pivot_xyz

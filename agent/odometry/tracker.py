@@ -301,11 +301,16 @@ class LidarOdometry:
         pts = sweep.points_base.reshape(-1, 3)
         valid = np.flatnonzero(np.isfinite(sweep.ranges_m).reshape(-1))
         points_odom = SweepPoses(sweep, self.ro.at).transform(valid, pts[valid])
-        drone_xyz = self.ro.at((sweep.t0_ns + sweep.t1_ns) // 2)[0][:3, 3]
+        T_mid = self.ro.at((sweep.t0_ns + sweep.t1_ns) // 2)[0]
+        drone_xyz = T_mid[:3, 3]
         floor = fit_floor(points_odom, drone_xyz, cfg)
         if floor is None:
             return np.eye(4)
-        C = leveling_correction(floor.normal, drone_xyz) if cfg.enabled else np.eye(4)
+        C = (
+            leveling_correction(floor.normal, drone_xyz, T_mid[:3, :3])
+            if cfg.enabled
+            else np.eye(4)
+        )
         self._floor = floor.moved(C) if cfg.floor_constraint else None
         return C
 

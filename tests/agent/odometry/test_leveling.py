@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import SweepAssembler
@@ -39,6 +40,28 @@ def test_floor_normal_from_noisy_cluttered_points() -> None:
     np.testing.assert_allclose(level.normal, [0, 0, 1], atol=1e-12)
     on_floor = se3.transform_points(C, se3.transform_points(tilt, floor[:5]))
     np.testing.assert_allclose(on_floor @ level.normal + level.offset_m, floor[:5, 2], atol=0.02)
+
+
+def _nose_heading_rad(R_odom_base: np.ndarray) -> float:
+    return float(np.arctan2(R_odom_base[1, 0], R_odom_base[0, 0]))
+
+
+def test_leveling_keeps_the_nose_heading_of_a_pitched_drone() -> None:
+    # Accelerating: pitched 3.6° nose down, heading 30°. The FC's attitude error is a 0.3° roll of
+    # the body (what a gravity-aided filter gets wrong), which leaves the nose where it is.
+    R_true = Rotation.from_euler("ZYX", [30.0, 3.6, 0.0], degrees=True).as_matrix()
+    R_fc = R_true @ Rotation.from_euler("x", 0.3, degrees=True).as_matrix()
+    normal_seen = R_fc @ R_true.T @ np.array([0.0, 0.0, 1.0])  # the floor, in the FC's world
+    C = leveling_correction(normal_seen, DRONE_XYZ, R_fc)
+    R_level = C[:3, :3] @ R_fc
+    assert _angle_deg(C[:3, :3] @ normal_seen, np.array([0, 0, 1.0])) < 1e-9
+    assert abs(_nose_heading_rad(R_level) - _nose_heading_rad(R_true)) < 1e-9
+    np.testing.assert_allclose(R_level, R_true, atol=1e-9)
+    np.testing.assert_allclose(se3.transform_points(C, DRONE_XYZ[None])[0], DRONE_XYZ)
+    # The shortest arc alone turns the nose by ~tilt·sin(pitch) = 0.019°: what the above catches.
+    arc = leveling_correction(normal_seen, DRONE_XYZ)[:3, :3] @ R_fc
+    turned_deg = np.degrees(_nose_heading_rad(arc) - _nose_heading_rad(R_true))
+    assert abs(turned_deg) > 0.015
 
 
 def test_no_floor_when_too_few_points_or_too_steep() -> None:

@@ -103,6 +103,12 @@ class MappingConfig(_Section):
     keyframe_spacing_m: float = Field(4.0, description="new keyframe after moving this far")
     keyframe_angle_deg: float = Field(15.0, description="...or turning this much")
     match_keyframes: int = Field(2, description="nearest keyframes a sweep is refined against")
+    loop_smoothing: bool = Field(
+        True,
+        description="tam process: re-solve all sweep poses at once from every match (a pose "
+        "graph), so a drift the map kept until the loop closed goes back into the sweeps that "
+        "let it in",
+    )
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")
     unfrozen_keyframes: int = Field(
         20,

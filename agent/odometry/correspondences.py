@@ -35,6 +35,12 @@ class Geometry:
     index: IntArray
     centre: FloatArray
     direction: FloatArray
+    source: IntArray | None = None
+    """Which of several target clouds each primitive came from (None: a single cloud)."""
+
+    def labelled(self, source: int) -> Geometry:
+        """The same primitives, all from target cloud ``source``."""
+        return Geometry(self.index, self.centre, self.direction, np.full(self.index.size, source))
 
 
 class PlaneTarget(Protocol):
@@ -44,10 +50,12 @@ class PlaneTarget(Protocol):
 
 
 class TargetCloud:
-    """A target point set with its KD tree."""
+    """A target point set with its KD tree; ``source`` labels each point with the cloud it came
+    from when several are pooled (a fitted line is labelled by its nearest point)."""
 
-    def __init__(self, points: FloatArray) -> None:
+    def __init__(self, points: FloatArray, source: IntArray | None = None) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.source = source
         self.tree = cKDTree(self.points, balanced_tree=False) if len(self.points) else None
 
     def __len__(self) -> int:
@@ -62,14 +70,15 @@ class TargetCloud:
 
 def _neighbourhoods(
     target: TargetCloud, query: FloatArray, k: int, max_distance_m: float
-) -> tuple[IntArray, FloatArray]:
-    """Indices of queries with ``k`` neighbours all within ``max_distance_m`` and those
-    neighbours ``(M, k, 3)``."""
+) -> tuple[IntArray, FloatArray, IntArray | None]:
+    """Indices of queries with ``k`` neighbours all within ``max_distance_m``, those
+    neighbours ``(M, k, 3)`` and the source label of each one's nearest neighbour."""
     if target.tree is None or len(target) < k or len(query) == 0:
-        return np.empty(0, dtype=np.int64), np.empty((0, k, 3))
+        return np.empty(0, dtype=np.int64), np.empty((0, k, 3)), None
     dist, idx = target.tree.query(query, k=k, distance_upper_bound=max_distance_m)
     ok = np.isfinite(dist[:, -1])
-    return np.flatnonzero(ok), target.points[idx[ok]]
+    source = None if target.source is None else target.source[idx[ok, 0]]
+    return np.flatnonzero(ok), target.points[idx[ok]], source
 
 
 def _principal_axes(nbrs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -82,17 +91,17 @@ def _principal_axes(nbrs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArra
 
 def fit_lines(target: TargetCloud, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
     """Line through the ``k`` nearest target corners of each query point."""
-    index, nbrs = _neighbourhoods(target, query, k, max_distance_m)
+    index, nbrs, source = _neighbourhoods(target, query, k, max_distance_m)
     if index.size == 0:
         return Geometry(index, np.empty((0, 3)), np.empty((0, 3)))
     centre, eigval, eigvec = _principal_axes(nbrs)
     ok = eigval[:, 2] > LINE_EIGEN_RATIO * eigval[:, 1]
-    return Geometry(index[ok], centre[ok], eigvec[ok, :, 2])
+    return Geometry(index[ok], centre[ok], eigvec[ok, :, 2], None if source is None else source[ok])
 
 
 def fit_planes(target: TargetCloud, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
     """Plane through the ``k`` nearest target surface points of each query point."""
-    index, nbrs = _neighbourhoods(target, query, k, max_distance_m)
+    index, nbrs, source = _neighbourhoods(target, query, k, max_distance_m)
     if index.size == 0:
         return Geometry(index, np.empty((0, 3)), np.empty((0, 3)))
     centre, eigval, eigvec = _principal_axes(nbrs)
@@ -100,4 +109,4 @@ def fit_planes(target: TargetCloud, query: FloatArray, k: int, max_distance_m: f
         eigval[:, 1] > PLANE_SPREAD_RATIO * eigval[:, 2]
     )
     ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
-    return Geometry(index[ok], centre[ok], eigvec[ok, :, 0])
+    return Geometry(index[ok], centre[ok], eigvec[ok, :, 0], None if source is None else source[ok])

@@ -30,20 +30,26 @@ class Keyframe:
     T_odom_base: FloatArray
     corners: FloatArray
     surfaces: OrganizedCloud
+    node: int = -1
+    """The sweep's position in the odometry's corrections (its pose-graph node)."""
 
 
 class MultiPlaneTarget:
-    """Plane correspondences from several organized clouds at once (one row per cloud match)."""
+    """Plane correspondences from several organized clouds at once (one row per cloud match),
+    each labelled with its cloud's position in ``clouds``."""
 
     def __init__(self, clouds: Sequence[PlaneTarget]) -> None:
         self.clouds = clouds
 
     def fit_planes(self, query: FloatArray, k: int, max_distance_m: float) -> Geometry:
-        fits = [c.fit_planes(query, k, max_distance_m) for c in self.clouds]
+        fits = [
+            c.fit_planes(query, k, max_distance_m).labelled(i) for i, c in enumerate(self.clouds)
+        ]
         return Geometry(
             np.concatenate([f.index for f in fits]),
             np.concatenate([f.centre for f in fits]),
             np.concatenate([f.direction for f in fits]),
+            np.concatenate([f.source for f in fits if f.source is not None]),
         )
 
 

@@ -36,12 +36,26 @@ class SourcePoints:
 
 
 @dataclass(frozen=True, slots=True)
+class TargetFactor:
+    """What one target cloud's correspondences say at the solution, for the pose graph:
+    ``½·zᵀHz + gᵀz`` (12-dim) for ``z = (u, w)``, where a feature point at time fraction ``s``
+    moves by ``w + s·u``: ``u`` the change of ξ (the motion from the previous knot), ``w`` a move
+    of the previous knot relative to the target, both rigid moves ``(ω, v)`` about the pivot.
+    Cauchy weights are frozen; directions the solve held at RO are left out."""
+
+    source: int
+    H: FloatArray
+    g: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
 class SolveResult:
     xi: FloatArray
     degenerate_directions: int
     correspondences: int
     residual_rms_m: float
     min_eigenvalue: float
+    factors: tuple[TargetFactor, ...] = ()
 
 
 def _moved(src: SourcePoints, xi: FloatArray, pivot: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -53,7 +67,8 @@ def _moved(src: SourcePoints, xi: FloatArray, pivot: FloatArray) -> tuple[FloatA
 def _rows(
     geom: Geometry, p: FloatArray, a: FloatArray, s: FloatArray, line: bool
 ) -> tuple[FloatArray, FloatArray]:
-    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` for one kind of correspondence."""
+    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` for one kind of correspondence (``s``
+    all ones: the Jacobian of a rigid move of the sweep)."""
     i = geom.index
     diff = p[i] - geom.centre
     if line:
@@ -91,6 +106,7 @@ def solve_correction(
     config: MatchingConfig,
     xi_init: FloatArray | None = None,
     rounds: int | None = None,
+    with_factors: bool = False,
 ) -> SolveResult:
     """Estimate ξ by iterating correspondence search and robust Gauss-Newton steps."""
     xi = np.zeros(6) if xi_init is None else xi_init.astype(np.float64).copy()
@@ -101,6 +117,8 @@ def solve_correction(
     rms = float("nan")
     min_eig = float("nan")
     xi_searched: FloatArray | None = None
+    weak_basis_scaled: FloatArray | None = None
+    lines = planes = Geometry(np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3)))
     for _ in range(config.correspondence_rounds if rounds is None else rounds):
         if xi_searched is not None and _small(xi - xi_searched):
             break  # the pose hardly moved: the same correspondences would be found again
@@ -133,6 +151,7 @@ def solve_correction(
             logger.debug("n=%d rms=%.4f xi=%s eig=%s", count, rms, np.round(xi, 4), eigval)
             weak = eigval < 1.0 / config.degeneracy_sigma_m**2
             degenerate = int(np.count_nonzero(weak))
+            weak_basis_scaled = eigvec[:, weak] if degenerate else None
             step = -np.linalg.solve(H_data + prior, g)
             if degenerate:
                 # Project in the scaled space: keep only well-constrained components of the step,
@@ -146,4 +165,47 @@ def solve_correction(
             xi = xi + step
             if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-5:
                 break
-    return SolveResult(xi, degenerate, count, rms, min_eig)
+    factors: tuple[TargetFactor, ...] = ()
+    if with_factors and count >= 6:
+        factors = _target_factors(
+            corners, surfaces, lines, planes, xi, pivot, config, weak_basis_scaled
+        )
+    return SolveResult(xi, degenerate, count, rms, min_eig, factors)
+
+
+def _target_factors(
+    corners: SourcePoints,
+    surfaces: SourcePoints,
+    lines: Geometry,
+    planes: Geometry,
+    xi: FloatArray,
+    pivot: FloatArray,
+    config: MatchingConfig,
+    weak_basis_scaled: FloatArray | None,
+) -> tuple[TargetFactor, ...]:
+    """Per target cloud: the data's normal equations at ``xi`` (see :class:`TargetFactor`)."""
+    parts = []
+    for src, geom, line in ((corners, lines, True), (surfaces, planes, False)):
+        p, a = _moved(src, xi, pivot)
+        r, J = _rows(geom, p, a, np.ones(src.s.size), line)
+        label = geom.source if geom.source is not None else np.zeros(r.size, dtype=np.int64)
+        parts.append((r, J, src.s[geom.index], label))
+    r, J, s, label = (np.concatenate([x[i] for x in parts]) for i in range(4))
+    keep = np.abs(r) < config.max_residual_m
+    r, J, s, label = r[keep], J[keep], s[keep], label[keep]
+    info = 1.0 / (1.0 + (r / config.robust_scale_m) ** 2) / config.point_sigma_m**2
+    Q = np.eye(6)
+    if weak_basis_scaled is not None:  # held at RO there: the graph must not move them either
+        # δ = S·y with y in the degeneracy test's scaled space; keep y ⊥ the weak basis
+        scale = np.diag([1.0 / LEVER_M] * 3 + [1.0] * 3)
+        P = np.eye(6) - weak_basis_scaled @ weak_basis_scaled.T
+        Q = np.linalg.inv(scale) @ P @ scale
+    Q2 = np.kron(np.eye(2), Q)
+    out = []
+    for source in np.unique(label):
+        sel = label == source
+        Jz = np.concatenate([J[sel] * s[sel, None], J[sel]], axis=1)  # (rows, 12): u then w
+        Jw = Jz * info[sel, None]
+        H, g = Jw.T @ Jz, Jw.T @ r[sel]
+        out.append(TargetFactor(int(source), Q2 @ H @ Q2.T, Q2 @ g))
+    return tuple(out)

@@ -26,6 +26,8 @@ from agent.odometry.leveling import FloorPlane, fit_floor, leveling_correction
 from agent.odometry.local_map import Keyframe, KeyframeMap, MultiPlaneTarget
 from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
 from agent.odometry.organized import OrganizedCloud
+from agent.odometry.pose_graph import FIXED_TARGET, GraphFactor, twist_transport
+from agent.odometry.pose_graph import solve as solve_pose_graph
 from agent.odometry.pose_track import PoseTrack
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
 from agent.odometry.sweep_poses import SweepPoses
@@ -35,6 +37,8 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
+HOLD_INFORMATION = 1e8
+"""Pose-graph weight that keeps a standing-still sweep where its predecessor is."""
 TARGET_BEAM_STRIDE = 2
 """Every n-th beam of a sweep is kept as a matching target (0.5° steps: still cm-dense)."""
 
@@ -120,6 +124,8 @@ class LidarOdometry:
     """The floor found by the first sweep, in the corrected frame (a plane target from then on)."""
     _bootstrap: list[tuple[Sweep, SweepCorrection]] = field(default_factory=list)
     """The sweeps so far and their corrections, until the first one is re-deskewed."""
+    _graph: list[GraphFactor] = field(default_factory=list)
+    """Every sweep's matches, for :meth:`smooth` (kept only with ``keep_all_corrections``)."""
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
@@ -193,6 +199,7 @@ class LidarOdometry:
     def _reset(self) -> None:
         """Back to the state before the first sweep (RO kept)."""
         self.corrections.clear()
+        self._graph.clear()
         self._previous = None
         self._C_initial = None
         self._floor = None
@@ -224,6 +231,7 @@ class LidarOdometry:
         corners, surfaces = sources(feats.corner), sources(feats.surface)
         xi = np.zeros(6) if xi_forced is None else xi_forced
         result: SolveResult | None = None
+        frames: list[Keyframe] = []
         if self._previous is not None and xi_forced is None:
             # Odometry: the previous corrected sweep. Mapping: plus the nearest keyframes.
             frames = [self._previous]
@@ -237,12 +245,16 @@ class LidarOdometry:
             result = solve_correction(
                 c_src,
                 s_src,
-                TargetCloud(np.concatenate([f.corners for f in frames])),
+                TargetCloud(
+                    np.concatenate([f.corners for f in frames]),
+                    np.repeat(np.arange(len(frames)), [len(f.corners) for f in frames]),
+                ),
                 MultiPlaneTarget(
                     [f.surfaces for f in frames] + ([self._floor] if self._floor else [])
                 ),
                 pivot,
                 cfg.matching,
+                with_factors=self._keeps_graph,
             )
             xi = result.xi
 
@@ -259,11 +271,14 @@ class LidarOdometry:
                 xi = _xi_from_matrix(T_start @ np.linalg.inv(T_pred_knot), pivot)
 
         correction = SweepCorrection(t_prev, t_knot, C_start, xi, pivot)
+        node = len(self.corrections)
         if not self.corrections and xi_forced is None:
             self._bootstrap = [(sweep, correction)]
         if self.corrections and not self.keep_all_corrections:
             self.corrections.popleft()
         self.corrections.append(correction)
+        if self._keeps_graph and result is not None:
+            self._graph.extend(self._factors(node, frames, result, xi, still))
 
         corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self.ro.at(t))
         corners_odom = corrected.transform(feats.corner, pts[feats.corner])
@@ -279,7 +294,7 @@ class LidarOdometry:
         searching = 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps
         if self._floor is None and (searching or xi_forced is not None):
             self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
-        self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom))
+        self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom), node)
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
             self._map.insert(self._previous)
         elapsed_ms = (time.perf_counter() - started) * 1e3
@@ -291,6 +306,52 @@ class LidarOdometry:
             processing_ms=elapsed_ms,
         )
         return SweepResult(sweep.index, correction, T_end_final, cloud_odom, health)
+
+    @property
+    def _keeps_graph(self) -> bool:
+        return self.keep_all_corrections and self.config.mapping.loop_smoothing
+
+    def _factors(
+        self, node: int, frames: list[Keyframe], result: SolveResult, xi: FloatArray, still: bool
+    ) -> list[GraphFactor]:
+        """The pose-graph factors of sweep ``node``: one per matched keyframe (the previous sweep
+        among them) and the floor, and the RO prior on its motion since the previous knot."""
+        previous = node - 1
+        c_k, c_p = self.corrections[node].pivot, self.corrections[previous].pivot
+        A_p = twist_transport(c_p, c_k)
+        eye, zero = np.eye(6), np.zeros((6, 6))
+        u_nodes, u_blocks = (node, previous), (eye, -A_p)
+        if still:
+            hold = HOLD_INFORMATION * np.eye(6)
+            return [GraphFactor(u_nodes, u_blocks, hold, np.zeros(6))]
+        m = self.config.matching
+        prior = np.diag([1.0 / m.prior_sigma_rad**2] * 3 + [1.0 / m.prior_sigma_m**2] * 3)
+        out = [GraphFactor(u_nodes, u_blocks, prior, prior @ xi)]
+        for f in result.factors:
+            target = frames[f.source].node if f.source < len(frames) else FIXED_TARGET
+            nodes = (node, previous, target)
+            A_m = twist_transport(self.corrections[target].pivot, c_k) if target >= 0 else zero
+            blocks = (np.vstack([eye, zero]), np.vstack([-A_p, A_p]), np.vstack([zero, -A_m]))
+            out.append(GraphFactor(nodes, blocks, f.H, f.g))
+        return out
+
+    def smooth(self) -> int:
+        """Re-solve every knot from all the matches at once (:mod:`agent.odometry.pose_graph`)
+        and rebuild the corrections between them; returns the number of knots moved by more than
+        a millimetre. For a finished log: the map and the live state are left as they were."""
+        if not self._keeps_graph or len(self.corrections) < 3:
+            return 0
+        pivots = np.array([c.pivot for c in self.corrections])
+        delta = solve_pose_graph(pivots, self._graph)
+        smoothed: list[SweepCorrection] = []
+        for c, d in zip(self.corrections, delta, strict=True):
+            C_end = correction_matrix(d, c.pivot) @ c.C_end
+            C_start = smoothed[-1].C_end if smoothed else c.C_start
+            xi = _xi_from_matrix(C_end @ np.linalg.inv(C_start), c.pivot)
+            smoothed.append(SweepCorrection(c.t0_ns, c.t1_ns, C_start, xi, c.pivot))
+        self.corrections = deque(smoothed)
+        moved = np.linalg.norm(delta[:, 3:], axis=1) > 1e-3
+        return int(np.count_nonzero(moved))
 
     def _initial_correction(self, sweep: Sweep) -> FloatArray:
         """Level the frame on the floor under the first sweep and keep that floor as a target

@@ -56,6 +56,7 @@ def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) 
         for sweep in assembler.add_scan(scan):
             if odometry.ready_for(sweep) and not odometry.seeds_badly(sweep):
                 results.append(odometry.process(sweep))
+    odometry.smooth()
     trajectory = PoseSeries(data.ro.stamps_ns, odometry.corrected_poses(data.ro.stamps_ns))
     elapsed = time.perf_counter() - started
     return ProcessResult(trajectory, results, data.duration_s, elapsed)

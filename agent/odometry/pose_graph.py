@@ -1,0 +1,90 @@
+"""Pose-graph smoothing of the sweep knots (beyond the thesis, ch. 12: "loop closure").
+
+While flying, each sweep is matched once, against the previous sweep and the nearest keyframes,
+and its pose is final. A drift the map takes in where the scene is weak (a wall out of range, one
+direction barely seen) stays in every keyframe placed after it, until the flight returns to where
+it started and the sweeps snap back onto the first keyframes. Hindsight can do better: every match
+is kept as a factor on the pair of sweep knots it relates, with the information its
+correspondences carry, and all knots are re-solved at once. The snap then shows up as a
+disagreement between consecutive sweeps, and least squares puts the correction where the
+information is weakest: into the sweeps that let the drift in, not the ones that saw it.
+
+Each factor is the solve's own normal equations at its solution (``½·zᵀHz + gᵀz``, see
+:class:`agent.odometry.solver.TargetFactor`), with ``z`` a linear function of the knots' moves
+``δ = (ω, v)`` (rad, m) about their pivots: ``z = Σ B_i·δ_{n_i}``. The factors come from converged
+solves, so an unchanged graph stays where it is; one linear solve suffices for the centimetre
+moves involved.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.sparse import coo_matrix
+from scipy.sparse.linalg import spsolve
+
+FloatArray = npt.NDArray[np.float64]
+
+FIXED_TARGET = -1
+"""Target of a unary factor: something that does not move (the floor plane)."""
+REGULARISATION = 1e-6
+"""Added to the diagonal so a direction no factor constrains stays put instead of failing."""
+
+
+@dataclass(frozen=True, slots=True)
+class GraphFactor:
+    """``½·zᵀHz + gᵀz`` with ``z = Σ_i blocks[i]·δ[nodes[i]]`` (``blocks[i]``: ``(d, 6)``; a node
+    :data:`FIXED_TARGET` does not move and is left out)."""
+
+    nodes: tuple[int, ...]
+    blocks: tuple[FloatArray, ...]
+    H: FloatArray
+    g: FloatArray
+
+
+def twist_transport(from_pivot: FloatArray, to_pivot: FloatArray) -> FloatArray:
+    """6×6 ``A`` taking a small rigid move ``(ω, v)`` about ``from_pivot`` to the same move
+    written about ``to_pivot``: ``v' = v + ω × (to − from)``."""
+    d = to_pivot - from_pivot
+    A = np.eye(6)
+    A[3:, :3] = -np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+    return A
+
+
+def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) -> FloatArray:
+    """Moves ``(N, 6)`` of every knot about its pivot minimising the factors' sum (node
+    ``fixed`` held: the frame's anchor)."""
+    n = len(pivots)
+    rows: list[FloatArray] = []
+    cols: list[FloatArray] = []
+    vals: list[FloatArray] = []
+    rhs = np.zeros(6 * n)
+    block = np.arange(6)
+
+    def add(i: int, j: int, M: FloatArray) -> None:
+        r, c = np.meshgrid(6 * i + block, 6 * j + block, indexing="ij")
+        rows.append(r.ravel())
+        cols.append(c.ravel())
+        vals.append(M.ravel())
+
+    for f in factors:
+        terms = [(n, B) for n, B in zip(f.nodes, f.blocks, strict=True) if n != FIXED_TARGET]
+        for i, Bi in terms:
+            rhs[6 * i : 6 * i + 6] -= Bi.T @ f.g
+            HBi = f.H @ Bi
+            for j, Bj in terms:
+                add(j, i, Bj.T @ HBi)
+    add_diag = np.arange(6 * n)
+    rows.append(add_diag)
+    cols.append(add_diag)
+    vals.append(np.full(6 * n, REGULARISATION))
+    H = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(6 * n, 6 * n)
+    ).tocsc()
+    free = np.setdiff1d(np.arange(6 * n), 6 * fixed + block)
+    delta = np.zeros(6 * n)
+    delta[free] = spsolve(H[free][:, free], rhs[free])
+    return delta.reshape(n, 6)

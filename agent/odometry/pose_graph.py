@@ -58,33 +58,32 @@ def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) ->
     """Moves ``(N, 6)`` of every knot about its pivot minimising the factors' sum (node
     ``fixed`` held: the frame's anchor)."""
     n = len(pivots)
-    rows: list[FloatArray] = []
-    cols: list[FloatArray] = []
-    vals: list[FloatArray] = []
-    rhs = np.zeros(6 * n)
-    block = np.arange(6)
-
-    def add(i: int, j: int, M: FloatArray) -> None:
-        r, c = np.meshgrid(6 * i + block, 6 * j + block, indexing="ij")
-        rows.append(r.ravel())
-        cols.append(c.ravel())
+    groups: dict[tuple[int, int], list[GraphFactor]] = {}
+    for f in factors:  # batched by shape: (nodes, dimension)
+        groups.setdefault((len(f.nodes), f.H.shape[0]), []).append(f)
+    r0, c0 = (a.ravel() for a in np.meshgrid(np.arange(6), np.arange(6), indexing="ij"))
+    rows, cols, vals = [np.arange(6 * n)], [np.arange(6 * n)], [np.full(6 * n, REGULARISATION)]
+    rhs = np.zeros((n, 6))
+    for group in groups.values():
+        nodes = np.array([f.nodes for f in group], dtype=np.int64)  # (F, T)
+        B = np.array([f.blocks for f in group])  # (F, T, d, 6)
+        B[nodes == FIXED_TARGET] = 0.0
+        nodes = np.where(nodes == FIXED_TARGET, fixed, nodes)  # zero blocks: no contribution
+        H = np.array([f.H for f in group])
+        g = np.array([f.g for f in group])
+        HB = np.einsum("fde,ftej->ftdj", H, B)
+        M = np.einsum("ftdi,fudj->ftuij", B, HB)  # (F, T, T, 6, 6)
+        t = nodes.shape[1]
+        i = np.repeat(nodes, t, axis=1).ravel()
+        j = np.tile(nodes, (1, t)).ravel()
+        rows.append((6 * i[:, None] + r0).ravel())
+        cols.append((6 * j[:, None] + c0).ravel())
         vals.append(M.ravel())
-
-    for f in factors:
-        terms = [(n, B) for n, B in zip(f.nodes, f.blocks, strict=True) if n != FIXED_TARGET]
-        for i, Bi in terms:
-            rhs[6 * i : 6 * i + 6] -= Bi.T @ f.g
-            HBi = f.H @ Bi
-            for j, Bj in terms:
-                add(j, i, Bj.T @ HBi)
-    add_diag = np.arange(6 * n)
-    rows.append(add_diag)
-    cols.append(add_diag)
-    vals.append(np.full(6 * n, REGULARISATION))
-    H = coo_matrix(
+        np.subtract.at(rhs, nodes.ravel(), np.einsum("ftdi,fd->fti", B, g).reshape(-1, 6))
+    H_all = coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(6 * n, 6 * n)
     ).tocsc()
-    free = np.setdiff1d(np.arange(6 * n), 6 * fixed + block)
+    free = np.setdiff1d(np.arange(6 * n), 6 * fixed + np.arange(6))
     delta = np.zeros(6 * n)
-    delta[free] = spsolve(H[free][:, free], rhs[free])
+    delta[free] = spsolve(H_all[free][:, free], rhs.ravel()[free])
     return delta.reshape(n, 6)

@@ -65,10 +65,10 @@ def _moved(src: SourcePoints, xi: FloatArray, pivot: FloatArray) -> tuple[FloatA
 
 
 def _rows(
-    geom: Geometry, p: FloatArray, a: FloatArray, s: FloatArray, line: bool
+    geom: Geometry, p: FloatArray, a: FloatArray, line: bool
 ) -> tuple[FloatArray, FloatArray]:
-    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` for one kind of correspondence (``s``
-    all ones: the Jacobian of a rigid move of the sweep)."""
+    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` of a rigid move of the sweep (times each
+    point's ``s`` for a change of ξ) for one kind of correspondence."""
     i = geom.index
     diff = p[i] - geom.centre
     if line:
@@ -79,9 +79,42 @@ def _rows(
         u = geom.direction
         r = np.sum(diff * u, axis=1)
     J = np.empty((i.size, 6))
-    J[:, :3] = s[i, None] * np.cross(a[i], u)
-    J[:, 3:] = s[i, None] * u
+    J[:, :3] = np.cross(a[i], u)
+    J[:, 3:] = u
     return r, J
+
+
+@dataclass(frozen=True, slots=True)
+class _Rows:
+    """All correspondences' residuals, rigid-move Jacobian rows, time fractions and target
+    labels (lines first, then planes)."""
+
+    r: FloatArray
+    J_rigid: FloatArray
+    s: FloatArray
+    source: npt.NDArray[np.int64]
+
+    @staticmethod
+    def of(
+        lines: Geometry,
+        p_c: FloatArray,
+        a_c: FloatArray,
+        s_c: FloatArray,
+        planes: Geometry,
+        p_s: FloatArray,
+        a_s: FloatArray,
+        s_s: FloatArray,
+    ) -> _Rows:
+        parts = []
+        for geom, p, a, s, line in ((lines, p_c, a_c, s_c, True), (planes, p_s, a_s, s_s, False)):
+            r, J = _rows(geom, p, a, line)
+            source = geom.source if geom.source is not None else np.zeros(r.size, dtype=np.int64)
+            parts.append((r, J, s[geom.index], source))
+        r, J, s, source = (np.concatenate([part[i] for part in parts]) for i in range(4))
+        return _Rows(r, J, s, source)
+
+    def subset(self, keep: npt.NDArray[np.bool_]) -> _Rows:
+        return _Rows(self.r[keep], self.J_rigid[keep], self.s[keep], self.source[keep])
 
 
 RESEARCH_ROTATION_RAD = 2e-4
@@ -117,8 +150,7 @@ def solve_correction(
     rms = float("nan")
     min_eig = float("nan")
     xi_searched: FloatArray | None = None
-    weak_basis_scaled: FloatArray | None = None
-    lines = planes = Geometry(np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3)))
+    last: tuple[_Rows, FloatArray, FloatArray | None, FloatArray] | None = None
     for _ in range(config.correspondence_rounds if rounds is None else rounds):
         if xi_searched is not None and _small(xi - xi_searched):
             break  # the pose hardly moved: the same correspondences would be found again
@@ -131,14 +163,13 @@ def solve_correction(
         for _ in range(config.solver_iterations):
             p_c, a_c = _moved(corners, xi, pivot)
             p_s, a_s = _moved(surfaces, xi, pivot)
-            r_c, J_c = _rows(lines, p_c, a_c, corners.s, line=True)
-            r_s, J_s = _rows(planes, p_s, a_s, surfaces.s, line=False)
-            r = np.concatenate([r_c, r_s])
-            J = np.concatenate([J_c, J_s])
-            keep = np.abs(r) < config.max_residual_m
-            r, J = r[keep], J[keep]
+            rows = _Rows.of(lines, p_c, a_c, corners.s, planes, p_s, a_s, surfaces.s)
+            keep = np.abs(rows.r) < config.max_residual_m
+            rows = rows.subset(keep)
+            r, J = rows.r, rows.J_rigid * rows.s[:, None]
             count = int(r.size)
             if count < 6:
+                last = None
                 break
             w = 1.0 / (1.0 + (r / config.robust_scale_m) ** 2)  # Cauchy: outliers fade out
             info = w / config.point_sigma_m**2
@@ -151,7 +182,6 @@ def solve_correction(
             logger.debug("n=%d rms=%.4f xi=%s eig=%s", count, rms, np.round(xi, 4), eigval)
             weak = eigval < 1.0 / config.degeneracy_sigma_m**2
             degenerate = int(np.count_nonzero(weak))
-            weak_basis_scaled = eigvec[:, weak] if degenerate else None
             step = -np.linalg.solve(H_data + prior, g)
             if degenerate:
                 # Project in the scaled space: keep only well-constrained components of the step,
@@ -162,38 +192,19 @@ def solve_correction(
                 xi_s = inv_scale @ xi
                 step_s -= V_weak @ (V_weak.T @ (step_s + xi_s))
                 step = scale @ step_s
+            last = (rows, info, eigvec[:, weak] if degenerate else None, step)
             xi = xi + step
             if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-5:
                 break
-    factors: tuple[TargetFactor, ...] = ()
-    if with_factors and count >= 6:
-        factors = _target_factors(
-            corners, surfaces, lines, planes, xi, pivot, config, weak_basis_scaled
-        )
+    factors = _target_factors(*last) if with_factors and last is not None else ()
     return SolveResult(xi, degenerate, count, rms, min_eig, factors)
 
 
 def _target_factors(
-    corners: SourcePoints,
-    surfaces: SourcePoints,
-    lines: Geometry,
-    planes: Geometry,
-    xi: FloatArray,
-    pivot: FloatArray,
-    config: MatchingConfig,
-    weak_basis_scaled: FloatArray | None,
+    rows: _Rows, info: FloatArray, weak_basis_scaled: FloatArray | None, step: FloatArray
 ) -> tuple[TargetFactor, ...]:
-    """Per target cloud: the data's normal equations at ``xi`` (see :class:`TargetFactor`)."""
-    parts = []
-    for src, geom, line in ((corners, lines, True), (surfaces, planes, False)):
-        p, a = _moved(src, xi, pivot)
-        r, J = _rows(geom, p, a, np.ones(src.s.size), line)
-        label = geom.source if geom.source is not None else np.zeros(r.size, dtype=np.int64)
-        parts.append((r, J, src.s[geom.index], label))
-    r, J, s, label = (np.concatenate([x[i] for x in parts]) for i in range(4))
-    keep = np.abs(r) < config.max_residual_m
-    r, J, s, label = r[keep], J[keep], s[keep], label[keep]
-    info = 1.0 / (1.0 + (r / config.robust_scale_m) ** 2) / config.point_sigma_m**2
+    """Per target cloud: the data's normal equations (see :class:`TargetFactor`) from the last
+    Gauss-Newton iteration's rows, the gradient carried over its ``step`` to the solution."""
     Q = np.eye(6)
     if weak_basis_scaled is not None:  # held at RO there: the graph must not move them either
         # δ = S·y with y in the degeneracy test's scaled space; keep y ⊥ the weak basis
@@ -202,10 +213,12 @@ def _target_factors(
         Q = np.linalg.inv(scale) @ P @ scale
     Q2 = np.kron(np.eye(2), Q)
     out = []
-    for source in np.unique(label):
-        sel = label == source
-        Jz = np.concatenate([J[sel] * s[sel, None], J[sel]], axis=1)  # (rows, 12): u then w
+    for source in np.unique(rows.source):
+        sel = rows.source == source
+        J = rows.J_rigid[sel]
+        Jz = np.concatenate([J * rows.s[sel, None], J], axis=1)  # (rows, 12): u then w
         Jw = Jz * info[sel, None]
-        H, g = Jw.T @ Jz, Jw.T @ r[sel]
+        H = Jw.T @ Jz
+        g = Jw.T @ rows.r[sel] + H[:, :6] @ step
         out.append(TargetFactor(int(source), Q2 @ H @ Q2.T, Q2 @ g))
     return tuple(out)

@@ -97,6 +97,15 @@ def _xi_from_matrix(D: FloatArray, pivot: FloatArray) -> FloatArray:
     return np.concatenate([Rotation.from_matrix(R).as_rotvec(), D[:3, 3] - pivot + R @ pivot])
 
 
+def _moves(xi: FloatArray, pivots: FloatArray) -> FloatArray:
+    """``D(1)`` of each row of ``xi`` ``(N, 6)`` about the matching pivot: ``(N, 4, 4)``."""
+    R = Rotation.from_rotvec(xi[:, :3]).as_matrix()
+    D = np.broadcast_to(np.eye(4), (len(xi), 4, 4)).copy()
+    D[:, :3, :3] = R
+    D[:, :3, 3] = pivots - np.einsum("nij,nj->ni", R, pivots) + xi[:, 3:]
+    return D
+
+
 def _same_rate(correction: SweepCorrection, span_ns: int, pivot: FloatArray) -> FloatArray:
     """ξ of a correction growing at ``correction``'s rate over ``span_ns``, about ``pivot``."""
     fraction = span_ns / max(correction.t1_ns - correction.t0_ns, 1)
@@ -343,12 +352,23 @@ class LidarOdometry:
             return 0
         pivots = np.array([c.pivot for c in self.corrections])
         delta = solve_pose_graph(pivots, self._graph)
-        smoothed: list[SweepCorrection] = []
-        for c, d in zip(self.corrections, delta, strict=True):
-            C_end = correction_matrix(d, c.pivot) @ c.C_end
-            C_start = smoothed[-1].C_end if smoothed else c.C_start
-            xi = _xi_from_matrix(C_end @ np.linalg.inv(C_start), c.pivot)
-            smoothed.append(SweepCorrection(c.t0_ns, c.t1_ns, C_start, xi, c.pivot))
+        xi = np.array([c.xi for c in self.corrections])
+        C_end = _moves(xi, pivots) @ np.array([c.C_start for c in self.corrections])
+        C_end = _moves(delta, pivots) @ C_end
+        C_start = np.concatenate([[self.corrections[0].C_start], C_end[:-1]])
+        D = C_end @ np.linalg.inv(C_start)
+        R = D[:, :3, :3]
+        xi_new = np.concatenate(
+            [
+                Rotation.from_matrix(R).as_rotvec(),
+                D[:, :3, 3] - pivots + np.einsum("nij,nj->ni", R, pivots),
+            ],
+            axis=1,
+        )
+        smoothed = [
+            SweepCorrection(c.t0_ns, c.t1_ns, C_start[k], xi_new[k], c.pivot)
+            for k, c in enumerate(self.corrections)
+        ]
         self.corrections = deque(smoothed)
         moved = np.linalg.norm(delta[:, 3:], axis=1) > 1e-3
         return int(np.count_nonzero(moved))

@@ -1,5 +1,7 @@
-"""``/tam/path`` from the live agent: knot to knot, 50 Hz, and the very poses ``tam process``
-computes offline for that time (which the extrapolated ``/tam/pose`` is not)."""
+"""``/tam/path`` from the live agent: knot to knot, 50 Hz, and the very poses ``tam process``'s
+forward pass computes offline for that time (which the extrapolated ``/tam/pose`` is not);
+``tam process`` then smooths them in hindsight (``mapping.loop_smoothing``), which a live agent,
+mid-flight, cannot."""
 
 from __future__ import annotations
 
@@ -57,7 +59,10 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
     assert agent.recorder is not None and agent.pipeline.sweeps_dropped == 0
     paths = [msgs.decode(PATH_TYPE, b) for _, b in received.payloads(TOPIC_TAM_PATH)]
     poses = [msgs.decode(POSE_TYPE, b) for _, b in received.payloads(TOPIC_TAM_POSE)]
-    offline = process_log(load_raw_log(agent.recorder.path), agent.config)
+    forward = agent.config.model_copy(
+        update={"mapping": agent.config.mapping.model_copy(update={"loop_smoothing": False})}
+    )
+    offline = process_log(load_raw_log(agent.recorder.path), forward)
     yield Run(paths, poses, offline, source)
 
 

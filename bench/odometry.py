@@ -114,9 +114,9 @@ def _kiss(
     return PoseSeries(np.asarray(stamps, dtype=np.int64), np.stack(poses)), statistics.median(times)
 
 
-THETA_INTERPOLATED = TamConfig.model_validate({"registration": {"encoder_smoothing_s": 0.0}})
-"""The baseline: θ interpolated between the two nearest encoder readings, as up to v0.3 (instead
-of read from a parabola fitted over ±0.25 s of them)."""
+FORWARD_ONLY = TamConfig.model_validate({"mapping": {"loop_smoothing": False}})
+"""The baseline: no hindsight pose graph after the log, as up to v0.4 (each sweep's pose as the
+forward pass left it)."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
@@ -125,7 +125,7 @@ def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]
     for name, config in (
         ("TAM odometry", TamConfig(mapping=MappingConfig(enabled=False))),
         ("TAM + mapping", TamConfig()),
-        ("TAM + mapping, θ interpolated", THETA_INTERPOLATED),
+        ("TAM + mapping, forward pass only", FORWARD_ONLY),
     ):
         result = process_log(data, config)
         rows.append(

@@ -318,7 +318,8 @@ class LidarOdometry:
 
     @property
     def _keeps_graph(self) -> bool:
-        return self.keep_all_corrections and self.config.mapping.loop_smoothing
+        mapping = self.config.mapping
+        return self.keep_all_corrections and mapping.enabled and mapping.loop_smoothing
 
     def _factors(
         self, node: int, frames: list[Keyframe], result: SolveResult, xi: FloatArray, still: bool

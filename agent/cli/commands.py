@@ -102,7 +102,8 @@ def process(args: argparse.Namespace) -> int:
     print(
         f"wrote {out}: {len(result.trajectory)} poses, {len(result.sweeps)} sweeps; "
         f"{result.ms_per_sweep:.1f} ms per sweep (median), "
-        f"{result.real_time_factor:.1f}x real time"
+        f"{result.real_time_factor:.1f}x real time; the pose graph moved "
+        f"{result.knots_smoothed} knots by more than 1 mm"
     )
     return 0
 

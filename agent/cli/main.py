@@ -119,7 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data-dir", help="flight data folder (~/.local/share/tam)")
     p.set_defaults(handler=commands.server)
 
-    p = sub.add_parser("process", help="offline registration + odometry over a raw log")
+    p = sub.add_parser(
+        "process",
+        help="offline registration + odometry + mapping over a raw log, smoothed in hindsight",
+    )
     p.add_argument("raw", nargs="?", help="raw log (.mcap)")
     p.add_argument("--out", help="corrected trajectory (.tum); its configuration beside it")
     p.add_argument("--ro-out", help="also write the flight controller's odometry (.tum)")

@@ -37,6 +37,10 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
+MAX_SMOOTHING_MOVE_M = 1.0
+"""A pose-graph move of any knot beyond this (or :data:`MAX_SMOOTHING_TURN_RAD`) means the
+linearisation broke down (a wrong match): the forward pass is kept."""
+MAX_SMOOTHING_TURN_RAD = float(np.deg2rad(5.0))
 HOLD_INFORMATION = 1e8
 """Pose-graph weight that keeps a standing-still sweep where its predecessor is."""
 TARGET_BEAM_STRIDE = 2
@@ -353,6 +357,12 @@ class LidarOdometry:
             return 0
         pivots = np.array([c.pivot for c in self.corrections])
         delta = solve_pose_graph(pivots, self._graph)
+        if not np.all(np.isfinite(delta)) or (
+            np.abs(delta[:, 3:]).max() > MAX_SMOOTHING_MOVE_M
+            or np.abs(delta[:, :3]).max() > MAX_SMOOTHING_TURN_RAD
+        ):
+            logger.warning("hindsight smoothing gave an implausible move: forward pass kept")
+            return 0
         xi = np.array([c.xi for c in self.corrections])
         C_end = _moves(xi, pivots) @ np.array([c.C_start for c in self.corrections])
         C_end = _moves(delta, pivots) @ C_end

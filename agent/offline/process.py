@@ -28,6 +28,8 @@ class ProcessResult:
     sweeps: list[SweepResult]
     log_duration_s: float
     processing_s: float
+    knots_smoothed: int = 0
+    """Sweep knots the hindsight pose graph moved by more than a millimetre."""
 
     @property
     def ms_per_sweep(self) -> float:
@@ -56,7 +58,7 @@ def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) 
         for sweep in assembler.add_scan(scan):
             if odometry.ready_for(sweep) and not odometry.seeds_badly(sweep):
                 results.append(odometry.process(sweep))
-    odometry.smooth()
+    knots_smoothed = odometry.smooth()
     trajectory = PoseSeries(data.ro.stamps_ns, odometry.corrected_poses(data.ro.stamps_ns))
     elapsed = time.perf_counter() - started
-    return ProcessResult(trajectory, results, data.duration_s, elapsed)
+    return ProcessResult(trajectory, results, data.duration_s, elapsed, knots_smoothed)

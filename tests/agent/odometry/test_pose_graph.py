@@ -100,6 +100,13 @@ def test_each_sweep_is_a_node_tied_to_what_it_was_matched_against() -> None:
     moved = se3.relative(before, odom.corrected_poses(knots))
     assert np.linalg.norm(moved[:, :3, 3], axis=1).max() < 5e-4
     assert np.degrees(se3.rotation_angle_rad(moved)).max() < 0.02
+    # A wrong match that would throw a knot metres away: the forward pass is kept, with a warning
+    smoothed = odom.corrected_poses(knots)
+    bogus = np.zeros(6)
+    bogus[3] = -1e9
+    odom._graph.append(GraphFactor((3,), (np.eye(6),), STRONG * np.eye(6), bogus))
+    assert odom.smooth() == 0
+    np.testing.assert_array_equal(odom.corrected_poses(knots), smoothed)
 
 
 CORRIDOR = (np.array([-35.0, -2.0, 0.0]), np.array([40.0, 2.0, 4.0]))

@@ -192,7 +192,8 @@ def solve_correction(
                 xi_s = inv_scale @ xi
                 step_s -= V_weak @ (V_weak.T @ (step_s + xi_s))
                 step = scale @ step_s
-            last = (rows, info, eigvec[:, weak] if degenerate else None, step)
+            weak_basis: FloatArray | None = eigvec[:, weak] if degenerate else None
+            last = (rows, info, weak_basis, np.asarray(step, dtype=np.float64))
             xi = xi + step
             if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-5:
                 break
@@ -212,13 +213,15 @@ def _target_factors(
         P = np.eye(6) - weak_basis_scaled @ weak_basis_scaled.T
         Q = np.linalg.inv(scale) @ P @ scale
     Q2 = np.kron(np.eye(2), Q)
+    order = np.argsort(rows.source, kind="stable")  # each target's rows contiguous: no masks
+    sources, starts = np.unique(rows.source[order], return_index=True)
+    J = rows.J_rigid[order]
+    Jz = np.concatenate([J * rows.s[order, None], J], axis=1)  # (rows, 12): u then w
+    Jw = Jz * info[order, None]
+    r = rows.r[order]
     out = []
-    for source in np.unique(rows.source):
-        sel = rows.source == source
-        J = rows.J_rigid[sel]
-        Jz = np.concatenate([J * rows.s[sel, None], J], axis=1)  # (rows, 12): u then w
-        Jw = Jz * info[sel, None]
-        H = Jw.T @ Jz
-        g = Jw.T @ rows.r[sel] + H[:, :6] @ step
+    for source, a, b in zip(sources, starts, [*starts[1:], r.size], strict=True):
+        H = Jw[a:b].T @ Jz[a:b]
+        g = Jw[a:b].T @ r[a:b] + H[:, :6] @ step
         out.append(TargetFactor(int(source), Q2 @ H @ Q2.T, Q2 @ g))
     return tuple(out)

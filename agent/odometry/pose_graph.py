@@ -24,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 from scipy.sparse import coo_matrix
-from scipy.sparse.linalg import spsolve
 
 FloatArray = npt.NDArray[np.float64]
 
 FIXED_TARGET = -1
 """Target of a unary factor: something that does not move (the floor plane)."""
+DENSE_MAX_UNKNOWNS = 1200
+"""Up to this many unknowns (200 knots, a 3-minute flight) a dense solve is quicker than a sparse
+one and spares importing the sparse solvers; longer flights go sparse."""
 REGULARISATION = 1e-6
 """Added to the diagonal so a direction no factor constrains stays put instead of failing."""
 
@@ -84,6 +86,12 @@ def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) ->
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(6 * n, 6 * n)
     ).tocsc()
     free = np.setdiff1d(np.arange(6 * n), 6 * fixed + np.arange(6))
+    H_free, rhs_free = H_all[free][:, free], rhs.ravel()[free]
     delta = np.zeros(6 * n)
-    delta[free] = spsolve(H_all[free][:, free], rhs.ravel()[free])
+    if free.size <= DENSE_MAX_UNKNOWNS:
+        delta[free] = np.linalg.solve(H_free.toarray(), rhs_free)
+    else:
+        from scipy.sparse.linalg import spsolve  # only long flights need the sparse solvers
+
+        delta[free] = spsolve(H_free, rhs_free)
     return delta.reshape(n, 6)

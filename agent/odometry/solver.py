@@ -206,22 +206,28 @@ def _target_factors(
 ) -> tuple[TargetFactor, ...]:
     """Per target cloud: the data's normal equations (see :class:`TargetFactor`) from the last
     Gauss-Newton iteration's rows, the gradient carried over its ``step`` to the solution."""
-    Q = np.eye(6)
+    order = np.argsort(rows.source, kind="stable")  # each target's rows contiguous: no masks
+    sources, starts = np.unique(rows.source[order], return_index=True)
+    J = rows.J_rigid[order]
+    J_u = J * rows.s[order, None]  # a change of ξ moves a point by s·(ω, v)
+    w = info[order, None]
+    Jw, J_uw = J * w, J_u * w
+    r = rows.r[order]
+    Q2 = None
     if weak_basis_scaled is not None:  # held at RO there: the graph must not move them either
         # δ = S·y with y in the degeneracy test's scaled space; keep y ⊥ the weak basis
         scale = np.diag([1.0 / LEVER_M] * 3 + [1.0] * 3)
         P = np.eye(6) - weak_basis_scaled @ weak_basis_scaled.T
-        Q = np.linalg.inv(scale) @ P @ scale
-    Q2 = np.kron(np.eye(2), Q)
-    order = np.argsort(rows.source, kind="stable")  # each target's rows contiguous: no masks
-    sources, starts = np.unique(rows.source[order], return_index=True)
-    J = rows.J_rigid[order]
-    Jz = np.concatenate([J * rows.s[order, None], J], axis=1)  # (rows, 12): u then w
-    Jw = Jz * info[order, None]
-    r = rows.r[order]
+        Q2 = np.kron(np.eye(2), np.linalg.inv(scale) @ P @ scale)
     out = []
     for source, a, b in zip(sources, starts, [*starts[1:], r.size], strict=True):
-        H = Jw[a:b].T @ Jz[a:b]
-        g = Jw[a:b].T @ r[a:b] + H[:, :6] @ step
-        out.append(TargetFactor(int(source), Q2 @ H @ Q2.T, Q2 @ g))
+        H = np.empty((12, 12))
+        H[:6, :6] = J_uw[a:b].T @ J_u[a:b]
+        H[:6, 6:] = J_uw[a:b].T @ J[a:b]
+        H[6:, :6] = H[:6, 6:].T
+        H[6:, 6:] = Jw[a:b].T @ J[a:b]
+        g = np.concatenate([J_uw[a:b].T @ r[a:b], Jw[a:b].T @ r[a:b]]) + H[:, :6] @ step
+        if Q2 is not None:
+            H, g = Q2 @ H @ Q2.T, Q2 @ g
+        out.append(TargetFactor(int(source), H, g))
     return tuple(out)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import SweepAssembler
+from agent.odometry import pose_graph
 from agent.odometry.config import MappingConfig, TamConfig
 from agent.odometry.pose_graph import FIXED_TARGET, GraphFactor, solve, twist_transport
 from agent.odometry.tracker import LidarOdometry
@@ -40,10 +42,14 @@ def _link(k: int, pivots: np.ndarray, H: np.ndarray, z_min: np.ndarray) -> Graph
     return GraphFactor((k, k - 1), (np.eye(6), -A), H, -H @ z_min)
 
 
-def test_a_loop_closure_goes_into_the_weak_link() -> None:
+@pytest.mark.parametrize("dense_max", [pose_graph.DENSE_MAX_UNKNOWNS, 0])
+def test_a_loop_closure_goes_into_the_weak_link(
+    dense_max: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Ten knots round a loop; link 4 barely fixes x (a scene with nothing facing along x). The
     last knot matched the first and says it is 5 cm off in x: the whole 5 cm goes into link 4,
-    the knots before it stay, the ones after it move."""
+    the knots before it stay, the ones after it move. Dense and sparse solves alike."""
+    monkeypatch.setattr(pose_graph, "DENSE_MAX_UNKNOWNS", dense_max)
     angles = np.linspace(0.0, 1.8 * np.pi, 10)
     pivots = np.column_stack([20 * np.cos(angles), 20 * np.sin(angles), np.full(10, 3.0)])
     strong = np.diag([STRONG_ROTATION] * 3 + [STRONG] * 3)

@@ -65,10 +65,10 @@ def _moved(src: SourcePoints, xi: FloatArray, pivot: FloatArray) -> tuple[FloatA
 
 
 def _rows(
-    geom: Geometry, p: FloatArray, a: FloatArray, line: bool
+    geom: Geometry, p: FloatArray, a: FloatArray, s: FloatArray, line: bool
 ) -> tuple[FloatArray, FloatArray]:
-    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` of a rigid move of the sweep (times each
-    point's ``s`` for a change of ξ) for one kind of correspondence."""
+    """Residuals ``(K,)`` and Jacobian rows ``(K, 6)`` (for ξ: each point's rigid-move row times
+    its time fraction ``s``) for one kind of correspondence."""
     i = geom.index
     diff = p[i] - geom.centre
     if line:
@@ -79,42 +79,28 @@ def _rows(
         u = geom.direction
         r = np.sum(diff * u, axis=1)
     J = np.empty((i.size, 6))
-    J[:, :3] = np.cross(a[i], u)
-    J[:, 3:] = u
+    J[:, :3] = s[i, None] * np.cross(a[i], u)
+    J[:, 3:] = s[i, None] * u
     return r, J
 
 
 @dataclass(frozen=True, slots=True)
-class _Rows:
-    """All correspondences' residuals, rigid-move Jacobian rows, time fractions and target
-    labels (lines first, then planes)."""
+class _LastRows:
+    """The last Gauss-Newton iteration's rows (lines first, then planes; ``keep`` of all)."""
 
     r: FloatArray
-    J_rigid: FloatArray
-    s: FloatArray
-    source: npt.NDArray[np.int64]
+    J: FloatArray
+    keep: npt.NDArray[np.bool_]
 
-    @staticmethod
-    def of(
-        lines: Geometry,
-        p_c: FloatArray,
-        a_c: FloatArray,
-        s_c: FloatArray,
-        planes: Geometry,
-        p_s: FloatArray,
-        a_s: FloatArray,
-        s_s: FloatArray,
-    ) -> _Rows:
-        parts = []
-        for geom, p, a, s, line in ((lines, p_c, a_c, s_c, True), (planes, p_s, a_s, s_s, False)):
-            r, J = _rows(geom, p, a, line)
-            source = geom.source if geom.source is not None else np.zeros(r.size, dtype=np.int64)
-            parts.append((r, J, s[geom.index], source))
-        r, J, s, source = (np.concatenate([part[i] for part in parts]) for i in range(4))
-        return _Rows(r, J, s, source)
 
-    def subset(self, keep: npt.NDArray[np.bool_]) -> _Rows:
-        return _Rows(self.r[keep], self.J_rigid[keep], self.s[keep], self.source[keep])
+def _sources(lines: Geometry, planes: Geometry) -> npt.NDArray[np.int64]:
+    """Target label of every row, lines first (0 where a target is a single cloud)."""
+    return np.concatenate(
+        [
+            g.source if g.source is not None else np.zeros(g.index.size, np.int64)
+            for g in (lines, planes)
+        ]
+    )
 
 
 RESEARCH_ROTATION_RAD = 2e-4
@@ -150,7 +136,7 @@ def solve_correction(
     rms = float("nan")
     min_eig = float("nan")
     xi_searched: FloatArray | None = None
-    last: tuple[_Rows, FloatArray, FloatArray | None, FloatArray] | None = None
+    last: tuple[_LastRows, FloatArray, FloatArray | None, FloatArray] | None = None
     for _ in range(config.correspondence_rounds if rounds is None else rounds):
         if xi_searched is not None and _small(xi - xi_searched):
             break  # the pose hardly moved: the same correspondences would be found again
@@ -163,10 +149,12 @@ def solve_correction(
         for _ in range(config.solver_iterations):
             p_c, a_c = _moved(corners, xi, pivot)
             p_s, a_s = _moved(surfaces, xi, pivot)
-            rows = _Rows.of(lines, p_c, a_c, corners.s, planes, p_s, a_s, surfaces.s)
-            keep = np.abs(rows.r) < config.max_residual_m
-            rows = rows.subset(keep)
-            r, J = rows.r, rows.J_rigid * rows.s[:, None]
+            r_c, J_c = _rows(lines, p_c, a_c, corners.s, line=True)
+            r_s, J_s = _rows(planes, p_s, a_s, surfaces.s, line=False)
+            r = np.concatenate([r_c, r_s])
+            J = np.concatenate([J_c, J_s])
+            keep = np.abs(r) < config.max_residual_m
+            r, J = r[keep], J[keep]
             count = int(r.size)
             if count < 6:
                 last = None
@@ -193,23 +181,32 @@ def solve_correction(
                 step_s -= V_weak @ (V_weak.T @ (step_s + xi_s))
                 step = scale @ step_s
             weak_basis: FloatArray | None = eigvec[:, weak] if degenerate else None
-            last = (rows, info, weak_basis, np.asarray(step, dtype=np.float64))
+            last = (_LastRows(r, J, keep), info, weak_basis, np.asarray(step, dtype=np.float64))
             xi = xi + step
             if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-5:
                 break
-    factors = _target_factors(*last) if with_factors and last is not None else ()
+    factors: tuple[TargetFactor, ...] = ()
+    if with_factors and last is not None:  # the last iteration's rows are the last search's
+        s_all = np.concatenate([corners.s[lines.index], surfaces.s[planes.index]])
+        factors = _target_factors(*last, s_all, _sources(lines, planes))
     return SolveResult(xi, degenerate, count, rms, min_eig, factors)
 
 
 def _target_factors(
-    rows: _Rows, info: FloatArray, weak_basis_scaled: FloatArray | None, step: FloatArray
+    rows: _LastRows,
+    info: FloatArray,
+    weak_basis_scaled: FloatArray | None,
+    step: FloatArray,
+    s_all: FloatArray,
+    sources_all: npt.NDArray[np.int64],
 ) -> tuple[TargetFactor, ...]:
     """Per target cloud: the data's normal equations (see :class:`TargetFactor`) from the last
     Gauss-Newton iteration's rows, the gradient carried over its ``step`` to the solution."""
-    order = np.argsort(rows.source, kind="stable")  # each target's rows contiguous: no masks
-    sources, starts = np.unique(rows.source[order], return_index=True)
-    J = rows.J_rigid[order]
-    J_u = J * rows.s[order, None]  # a change of ξ moves a point by s·(ω, v)
+    source = sources_all[rows.keep]
+    order = np.argsort(source, kind="stable")  # each target's rows contiguous: no masks
+    sources, starts = np.unique(source[order], return_index=True)
+    J_u = rows.J[order]  # a change of ξ moves a point by s·(ω, v); a rigid move by (ω, v)
+    J = J_u / np.maximum(s_all[rows.keep][order], 1e-9)[:, None]
     w = info[order, None]
     Jw, J_uw = J * w, J_u * w
     r = rows.r[order]

@@ -109,6 +109,15 @@ class MappingConfig(_Section):
         "graph), so a drift the map kept until the loop closed goes back into the sweeps that "
         "let it in",
     )
+    smoothing_rate_sigma_m: float = Field(
+        0.01,
+        gt=0.0,
+        description="hindsight motion prior: σ of a change of the correction's translation rate "
+        "from one sweep to the next (RO's velocity errors are slow biases)",
+    )
+    smoothing_rate_sigma_rad: float = Field(
+        1e-3, gt=0.0, description="...and of its rotation rate, per sweep"
+    )
     max_keyframes: int = Field(150, description="bound on the map (farthest dropped first)")
     unfrozen_keyframes: int = Field(
         20,

@@ -341,6 +341,8 @@ class LidarOdometry:
         m = self.config.matching
         prior = np.diag([1.0 / m.prior_sigma_rad**2] * 3 + [1.0 / m.prior_sigma_m**2] * 3)
         out = [GraphFactor(u_nodes, u_blocks, prior, prior @ xi)]
+        if previous >= 1:
+            out.append(self._rate_factor(node))
         for f in result.factors:
             target = frames[f.source].node if f.source < len(frames) else FIXED_TARGET
             nodes = (node, previous, target)
@@ -348,6 +350,24 @@ class LidarOdometry:
             blocks = (np.vstack([eye, zero]), np.vstack([-A_p, A_p]), np.vstack([zero, -A_m]))
             out.append(GraphFactor(nodes, blocks, f.H, f.g))
         return out
+
+    def _rate_factor(self, node: int) -> GraphFactor:
+        """Hindsight's motion prior: the correction's rate changes little from one sweep to the
+        next (RO's errors are slow biases), ``mapping.smoothing_rate_sigma_*`` per sweep. It is
+        what keeps the graph from explaining a loop's mismatch by one sweep jumping."""
+        this, previous, before = (self.corrections[k] for k in (node, node - 1, node - 2))
+        A = twist_transport(previous.pivot, this.pivot)
+        A_before = twist_transport(before.pivot, previous.pivot)
+        rho = (this.t1_ns - this.t0_ns) / max(previous.t1_ns - previous.t0_ns, 1)
+        m = self.config.mapping
+        H = np.diag(
+            [1.0 / m.smoothing_rate_sigma_rad**2] * 3 + [1.0 / m.smoothing_rate_sigma_m**2] * 3
+        )
+        # z = u_k − ρ·A·u_{k−1}, u_k = δ_k − A·δ_{k−1}: the change of rate the moves make
+        blocks = (np.eye(6), -(1.0 + rho) * A, rho * A @ A_before)
+        return GraphFactor(
+            (node, node - 1, node - 2), blocks, H, H @ (this.xi - rho * A @ previous.xi)
+        )
 
     def smooth(self) -> int:
         """Re-solve every knot from all the matches at once (:mod:`agent.odometry.pose_graph`)

@@ -75,9 +75,10 @@ def test_a_consistent_graph_stays_put() -> None:
 
 def test_each_sweep_is_a_node_tied_to_what_it_was_matched_against() -> None:
     """Eight sweeps in a room, RO drifting 5 cm/s and 1°/s. Every sweep after the first has the RO
-    prior and a factor on its predecessor, one per keyframe it was matched to (keyframes that
-    exist) and one on the floor; and since every factor comes from a converged solve, re-solving
-    the graph moves no knot by more than a fraction of a millimetre."""
+    prior, the motion prior on its rate (from the third), a factor on its predecessor, one per
+    keyframe it was matched to (keyframes that exist) and one on the floor; and since every factor
+    comes from a converged solve and the rate barely changes, re-solving the graph moves no knot
+    by more than a fraction of a millimetre."""
     scans, enc_t, enc_raw = simulate_scans(truth, 330, noise_m=0.005, seed=3)
     encoder = EncoderTrack()
     encoder.append(enc_t, enc_raw)
@@ -97,7 +98,10 @@ def test_each_sweep_is_a_node_tied_to_what_it_was_matched_against() -> None:
     for node in range(1, knots.size):
         mine = [f for f in odom._graph if f.nodes[0] == node]
         assert [f.nodes for f in mine if len(f.nodes) == 2] == [(node, node - 1)]  # RO prior
-        targets = [f.nodes[2] for f in mine if len(f.nodes) == 3]
+        rate = [f.nodes for f in mine if len(f.nodes) == 3 and f.H.shape == (6, 6)]
+        assert rate == ([(node, node - 1, node - 2)] if node >= 2 else [])  # motion prior
+        data = [f for f in mine if f.H.shape == (12, 12)]
+        targets = [f.nodes[2] for f in data]
         assert all(f.nodes[1] == node - 1 for f in mine)
         assert targets[0] == node - 1 and targets[-1] == FIXED_TARGET  # previous ... floor
         assert set(targets[1:-1]) <= keyframe_nodes - {node - 1}

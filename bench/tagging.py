@@ -4,13 +4,14 @@ Simulates a raw log (``tam sim``'s code path), runs ``tam process``'s pipeline o
 odometry + mapping, default configuration) and tags an exposure every ``--every`` seconds (at a
 random phase between poses) with :func:`shared.tagging.tag_image` and the default camera mount.
 Each tag's camera pose is compared with the simulator's exact camera pose at the exposure (no
-alignment: the error an operator gets). Two TAM pose streams at 50 Hz: each sweep's own
-correction, interpolated between knots (what ``tam process`` and a reprocessed flight give), and
-the live ``/tam/pose`` the agent publishes (the latest correction available, extrapolated; the
-tags a live photo gets). More rows split the budget: the first stream aligned onto the truth at
-the first pose (origin) and by least squares (SE(3), evo's ``-a``), which removes the frame
-error the odometry starts with; the same exposures tagged against the ground-truth poses at
-50 Hz (interpolation error alone); and against RO at 50 Hz.
+alignment: the error an operator gets). Three TAM pose streams at 50 Hz: each sweep's own
+correction, interpolated between knots, as ``tam process`` gives it (hindsight pose graph
+included); the same without the pose graph, which is the live agent's refined ``/tam/path`` (a
+live photo's tag ~1–1.5 s after exposure); and the live ``/tam/pose`` (the latest correction
+available, extrapolated: a live photo's first tag). More rows split the budget: the first
+stream aligned onto the truth at the first pose (origin) and by least squares (SE(3), evo's
+``-a``), which removes the frame error the odometry starts with; the same exposures tagged
+against the ground-truth poses at 50 Hz (interpolation error alone); and against RO at 50 Hz.
 
 Run: ``python bench/tagging.py [--duration 120] [--seeds 1 2 … 9] [--out bench/results/tagging.md]``
 (nine seeds by default: one seed's frame error is a random draw of ~0.025°, so three tell little)
@@ -42,7 +43,7 @@ POSE_DECIMATION = 2
 """RO-rate (100 Hz) corrected poses → the 50 Hz /tam/pose stream."""
 WARM_UP_S = 5.0
 """Exposures start this long after the log start (the first sweeps)."""
-ROWS_PER_SEED = 6
+ROWS_PER_SEED = 7
 TARGET_POSITION_M = 0.03
 TARGET_ORIENTATION_DEG = 0.3
 
@@ -83,6 +84,8 @@ def _row(source: str, seed: int, tags: list[tagging.ImageTag], truth: np.ndarray
 
 
 HINDSIGHT = "TAM, each sweep's own correction, 50 Hz"
+FORWARD = "TAM live /tam/path (the forward pass: no hindsight pose graph)"
+FORWARD_ONLY = TamConfig.model_validate({"mapping": {"loop_smoothing": False}})
 LIVE = "TAM live /tam/pose (latest correction extrapolated)"
 READOUT_NS = 25_000_000
 """A sweep's last scan reaches the agent one scan period after its first beam."""
@@ -111,6 +114,7 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     started = time.perf_counter()
     result = process_log(data, TamConfig())
     print(f"  seed {seed}: processed in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    forward = process_log(data, FORWARD_ONLY)
     sim = HangarSimulator(SCENARIOS["orbit"], seed)
     T_base_camera = camera.camera_mount()
     rng = np.random.default_rng(seed)
@@ -130,11 +134,13 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_gt = se3.from_rotation_translation(gt_R, gt_pos)
     ro_stamps, ro_T = data.ro.stamps_ns[::POSE_DECIMATION], data.ro.T[::POSE_DECIMATION]
     T_tam = result.trajectory.T[::POSE_DECIMATION]
+    T_forward = forward.trajectory.T[::POSE_DECIMATION]
     T_live = live_poses(result, ro_stamps, ro_T)
     return [
         _row(HINDSIGHT, seed, tag_all(stamps, T_tam), truth),
         _row("  same, origin-aligned", seed, tag_all(stamps, align_origin(T_gt, T_tam)), truth),
         _row("  same, SE(3)-aligned", seed, tag_all(stamps, align_se3(T_gt, T_tam)), truth),
+        _row(FORWARD, seed, tag_all(stamps, T_forward), truth),
         _row(LIVE, seed, tag_all(ro_stamps, T_live), truth),
         _row("ground truth 50 Hz (interpolation only)", seed, tag_all(gt_stamps, T_gt), truth),
         _row("RO 50 Hz", seed, tag_all(ro_stamps, ro_T), truth),
@@ -195,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.extend(run_seed(seed, args.duration, args.every, Path(tmp)))
             print("\n".join(_table(rows[-ROWS_PER_SEED:])[2:]), flush=True)
     verdicts = []
-    for source in (HINDSIGHT, LIVE):
+    for source in (HINDSIGHT, FORWARD, LIVE):
         sel = [r for r in rows if r.source == source]
         worst_pos = max(r.pos_max_m for r in sel)
         worst_rot = max(r.rot_max_deg for r in sel)

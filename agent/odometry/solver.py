@@ -25,6 +25,9 @@ logger = logging.getLogger(__name__)
 
 LEVER_M = 1.0
 """Lever arm at which a rotation is compared with a translation in the degeneracy test."""
+SCALE = np.diag([1.0 / LEVER_M] * 3 + [1.0] * 3)
+"""ξ = SCALE·y: the degeneracy test's space, rotations at :data:`LEVER_M`."""
+INV_SCALE = np.linalg.inv(SCALE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,7 +133,6 @@ def solve_correction(
     """Estimate ξ by iterating correspondence search and robust Gauss-Newton steps."""
     xi = np.zeros(6) if xi_init is None else xi_init.astype(np.float64).copy()
     prior = np.diag([1.0 / config.prior_sigma_rad**2] * 3 + [1.0 / config.prior_sigma_m**2] * 3)
-    scale = np.diag([1.0 / LEVER_M] * 3 + [1.0] * 3)
     degenerate = 0
     count = 0
     rms = float("nan")
@@ -164,7 +166,7 @@ def solve_correction(
             H_data = (J * info[:, None]).T @ J
             g = (J * info[:, None]).T @ r + prior @ xi
             rms = float(np.sqrt(np.mean(r**2)))
-            H_scaled = scale @ H_data @ scale
+            H_scaled = SCALE @ H_data @ SCALE
             eigval, eigvec = np.linalg.eigh(H_scaled)
             min_eig = float(eigval[0])
             logger.debug("n=%d rms=%.4f xi=%s eig=%s", count, rms, np.round(xi, 4), eigval)
@@ -175,11 +177,10 @@ def solve_correction(
                 # Project in the scaled space: keep only well-constrained components of the step,
                 # and return the degenerate components of ξ to 0 (RO's motion).
                 V_weak = eigvec[:, weak]
-                inv_scale = np.linalg.inv(scale)
-                step_s = inv_scale @ step
-                xi_s = inv_scale @ xi
+                step_s = INV_SCALE @ step
+                xi_s = INV_SCALE @ xi
                 step_s -= V_weak @ (V_weak.T @ (step_s + xi_s))
-                step = scale @ step_s
+                step = SCALE @ step_s
             weak_basis: FloatArray | None = eigvec[:, weak] if degenerate else None
             last = (_LastRows(r, J, keep), info, weak_basis, np.asarray(step, dtype=np.float64))
             xi = xi + step
@@ -212,10 +213,9 @@ def _target_factors(
     r = rows.r[order]
     Q2 = None
     if weak_basis_scaled is not None:  # held at RO there: the graph must not move them either
-        # δ = S·y with y in the degeneracy test's scaled space; keep y ⊥ the weak basis
-        scale = np.diag([1.0 / LEVER_M] * 3 + [1.0] * 3)
+        # δ = SCALE·y with y in the degeneracy test's space; keep y ⊥ the weak basis
         P = np.eye(6) - weak_basis_scaled @ weak_basis_scaled.T
-        Q2 = np.kron(np.eye(2), np.linalg.inv(scale) @ P @ scale)
+        Q2 = np.kron(np.eye(2), INV_SCALE @ P @ SCALE)
     out = []
     for source, a, b in zip(sources, starts, [*starts[1:], r.size], strict=True):
         H = np.empty((12, 12))

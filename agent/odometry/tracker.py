@@ -101,6 +101,13 @@ def _xi_from_matrix(D: FloatArray, pivot: FloatArray) -> FloatArray:
     return np.concatenate([Rotation.from_matrix(R).as_rotvec(), D[:3, 3] - pivot + R @ pivot])
 
 
+def _xi_from_matrices(D: FloatArray, pivots: FloatArray) -> FloatArray:
+    """:func:`_xi_from_matrix` of each ``D`` ``(N, 4, 4)`` about the matching pivot: ``(N, 6)``."""
+    R = D[:, :3, :3]
+    v = D[:, :3, 3] - pivots + np.einsum("nij,nj->ni", R, pivots)
+    return np.concatenate([Rotation.from_matrix(R).as_rotvec(), v], axis=1)
+
+
 def _moves(xi: FloatArray, pivots: FloatArray) -> FloatArray:
     """``D(1)`` of each row of ``xi`` ``(N, 6)`` about the matching pivot: ``(N, 4, 4)``."""
     R = Rotation.from_rotvec(xi[:, :3]).as_matrix()
@@ -260,7 +267,9 @@ class LidarOdometry:
                 s_src,
                 TargetCloud(
                     np.concatenate([f.corners for f in frames]),
-                    np.repeat(np.arange(len(frames)), [len(f.corners) for f in frames]),
+                    np.repeat(np.arange(len(frames)), [len(f.corners) for f in frames])
+                    if self._keeps_graph  # labels only for the pose graph's factors
+                    else None,
                 ),
                 MultiPlaneTarget(
                     [f.surfaces for f in frames] + ([self._floor] if self._floor else [])
@@ -387,15 +396,7 @@ class LidarOdometry:
         C_end = _moves(xi, pivots) @ np.array([c.C_start for c in self.corrections])
         C_end = _moves(delta, pivots) @ C_end
         C_start = np.concatenate([[self.corrections[0].C_start], C_end[:-1]])
-        D = C_end @ np.linalg.inv(C_start)
-        R = D[:, :3, :3]
-        xi_new = np.concatenate(
-            [
-                Rotation.from_matrix(R).as_rotvec(),
-                D[:, :3, 3] - pivots + np.einsum("nij,nj->ni", R, pivots),
-            ],
-            axis=1,
-        )
+        xi_new = _xi_from_matrices(C_end @ np.linalg.inv(C_start), pivots)
         smoothed = [
             SweepCorrection(c.t0_ns, c.t1_ns, C_start[k], xi_new[k], c.pivot)
             for k, c in enumerate(self.corrections)

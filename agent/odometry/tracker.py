@@ -56,6 +56,8 @@ class SweepHealth:
     degenerate_directions: int
     still: bool
     processing_ms: float
+    processing_cpu_ms: float = float("nan")
+    """The same in this thread's CPU time (what another thread sharing the GIL leaves out)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,14 +175,16 @@ class LidarOdometry:
 
     def process(self, sweep: Sweep) -> SweepResult:
         """Correct one sweep (sweeps in time order, RO covering each: :meth:`ready_for`)."""
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         result = self._process(sweep)
         if self._bootstrap and self._bootstrap[0][0] is not sweep:
             self._bootstrap.append((sweep, result.correction))
             if len(self._bootstrap) > 1 + self.config.matching.redeskew_rate_sweeps:
                 result = self._redeskew_first(result)
         health = dataclasses.replace(
-            result.health, processing_ms=(time.perf_counter() - started) * 1e3
+            result.health,
+            processing_ms=(time.perf_counter() - started) * 1e3,
+            processing_cpu_ms=(time.thread_time() - started_cpu) * 1e3,
         )
         return dataclasses.replace(result, health=health)
 

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Generator
+from contextlib import closing
 from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
 
 from agent.lidar.encoder import EncoderTrack
-from agent.lidar.sweeps import SweepAssembler
+from agent.lidar.sweeps import Sweep, SweepAssembler
 from agent.odometry.config import TamConfig
 from agent.odometry.tracker import LidarOdometry, SweepResult
+from agent.offline.background import ahead, spare_core
 from agent.offline.log_data import PoseSeries, RawLogData
 
 logger = logging.getLogger(__name__)
@@ -33,18 +36,22 @@ class ProcessResult:
 
     @property
     def ms_per_sweep(self) -> float:
-        """Median processing time of one sweep (registration of its scans excluded)."""
+        """Median CPU time of one sweep's odometry (registration of its scans excluded, and so
+        is the registration thread sharing the interpreter when it runs alongside)."""
         if not self.sweeps:
             return float("nan")
-        return float(np.median([s.health.processing_ms for s in self.sweeps]))
+        return float(np.median([s.health.processing_cpu_ms for s in self.sweeps]))
 
     @property
     def real_time_factor(self) -> float:
         return self.log_duration_s / self.processing_s if self.processing_s > 0 else float("inf")
 
 
-def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) -> ProcessResult:
-    """Run the TAM pipeline over a loaded raw log."""
+def process_log(
+    data: RawLogData, config: TamConfig, *, progress: bool = False, pipelined: bool = True
+) -> ProcessResult:
+    """Run the TAM pipeline over a loaded raw log (registration on a second thread when
+    ``pipelined`` and this process may use a second core: same results)."""
     started = time.perf_counter()
     encoder = EncoderTrack(
         data.zero_angle_rad, keep_s=0.0, smoothing_s=config.registration.encoder_smoothing_s
@@ -54,8 +61,14 @@ def process_log(data: RawLogData, config: TamConfig, *, progress: bool = False) 
     odometry = LidarOdometry(config)
     odometry.ro.append(data.ro.stamps_ns, data.ro.T)
     results: list[SweepResult] = []
-    for scan in tqdm(data.scans, unit="scan", disable=not progress, desc="processing"):
-        for sweep in assembler.add_scan(scan):
+
+    def sweeps() -> Generator[Sweep, None, None]:
+        for scan in tqdm(data.scans, unit="scan", disable=not progress, desc="processing"):
+            yield from assembler.add_scan(scan)
+
+    # registration runs a few sweeps ahead of the odometry when a second core can take it
+    with closing(ahead(sweeps()) if pipelined and spare_core() else sweeps()) as stream:
+        for sweep in stream:
             if odometry.ready_for(sweep) and not odometry.seeds_badly(sweep):
                 results.append(odometry.process(sweep))
     knots_smoothed = odometry.smooth()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from contextlib import closing
 from dataclasses import dataclass
 
@@ -47,11 +47,22 @@ class ProcessResult:
         return self.log_duration_s / self.processing_s if self.processing_s > 0 else float("inf")
 
 
+ProgressSink = Callable[[int, int], None]
+"""Called with (scans registered, scans in the log) every :data:`PROGRESS_EVERY_SCANS`."""
+PROGRESS_EVERY_SCANS = 40
+
+
 def process_log(
-    data: RawLogData, config: TamConfig, *, progress: bool = False, pipelined: bool = True
+    data: RawLogData,
+    config: TamConfig,
+    *,
+    progress: bool = False,
+    pipelined: bool = True,
+    on_progress: ProgressSink | None = None,
 ) -> ProcessResult:
     """Run the TAM pipeline over a loaded raw log (registration on a second thread when
-    ``pipelined`` and this process may use a second core: same results)."""
+    ``pipelined`` and this process may use a second core: same results). ``progress``: a
+    terminal progress bar; ``on_progress``: the same for a caller."""
     started = time.perf_counter()
     encoder = EncoderTrack(
         data.zero_angle_rad, keep_s=0.0, smoothing_s=config.registration.encoder_smoothing_s
@@ -63,8 +74,12 @@ def process_log(
     results: list[SweepResult] = []
 
     def sweeps() -> Generator[Sweep, None, None]:
-        for scan in tqdm(data.scans, unit="scan", disable=not progress, desc="processing"):
+        total = len(data.scans)
+        scans = tqdm(data.scans, unit="scan", disable=not progress, desc="processing")
+        for i, scan in enumerate(scans, start=1):
             yield from assembler.add_scan(scan)
+            if on_progress is not None and (i % PROGRESS_EVERY_SCANS == 0 or i == total):
+                on_progress(i, total)
 
     # registration runs a few sweeps ahead of the odometry when a second core can take it
     with closing(ahead(sweeps()) if pipelined and spare_core() else sweeps()) as stream:

@@ -22,6 +22,9 @@ REPAIRING_SUFFIX = ".mcap.repairing"
 ONBOARD_SUFFIX = ".onboard.mcap"
 ONBOARD_PART_SUFFIX = ".onboard.mcap.part"
 ONBOARD_PART_META_SUFFIX = ".onboard.json"
+PROCESSED_SUFFIX = ".processed.tum"
+"""The trajectory a reprocessing of the onboard log gave (:mod:`server.flights.reprocess`)."""
+PROCESSED_PART_SUFFIX = ".processed.tum.part"
 SIDE_SUFFIXES = (
     STATS_SUFFIX,
     DAMAGED_SUFFIX,
@@ -29,6 +32,8 @@ SIDE_SUFFIXES = (
     ONBOARD_SUFFIX,
     ONBOARD_PART_SUFFIX,
     ONBOARD_PART_META_SUFFIX,
+    PROCESSED_SUFFIX,
+    PROCESSED_PART_SUFFIX,
 )
 """Every file a flight owns beside its log (deleted with it)."""
 MS_PER_S = 1000

@@ -14,13 +14,15 @@ import numpy.typing as npt
 from agent.rawlog import RawLogError, RawLogReader
 from server.flights.catalog import Catalog
 from server.flights.errors import FlightBusy, FlightError, FlightNotFound
-from server.flights.ids import ONBOARD_SUFFIX
+from server.flights.ids import ONBOARD_SUFFIX, PROCESSED_SUFFIX
 from server.flights.pull import OnboardPuller, SessionGetter
 from server.flights.recorder import MetadataQuery, Recorder
 from server.flights.repair import repair_folder
+from server.flights.reprocess import AfterReprocess, Reprocessor
 from server.flights.stats import FlightInfo, pose_rows
 from server.flights.trajectory import merge_refined, recorded_spans
 from shared import msgs, se3
+from shared.tum import TumFormatError, parse_tum
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +43,7 @@ class FlightLibrary:
     ) -> None:
         self.catalog = Catalog(folder)
         self.pulls = OnboardPuller(self.catalog, zenoh_session or (lambda: None))
+        self.reprocessing = Reprocessor(self.catalog, self.pulls)
         self._server_version = server_version
         self._min_free_bytes = min_free_bytes
         self._query_metadata = query_metadata
@@ -125,7 +128,8 @@ class FlightLibrary:
     def trajectory(self, flight_id: str) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
         """``(stamps_ns (N,), T_odom_base (N, 4, 4))`` of /tam/pose (header stamps, in order),
         the refined /tam/path poses in place of it where there are some
-        (:mod:`server.flights.trajectory`)."""
+        (:mod:`server.flights.trajectory`), and a reprocessed trajectory in place of both over
+        the flight's span where the flight was reprocessed (:mod:`server.flights.reprocess`)."""
         path = self.path_of(flight_id)
         try:
             reader = RawLogReader(path)
@@ -142,7 +146,25 @@ class FlightLibrary:
         keep = increasing & np.isfinite(table).all(axis=1) & (norm > se3.MIN_QUATERNION_NORM)
         stamps, table = stamps[keep], table[keep]
         T = se3.from_translation_quaternion(table[:, 1:4], table[:, 4:8])
-        return merge_refined(stamps, T, spans)
+        stamps, T = merge_refined(stamps, T, spans)
+        processed = self._processed_span(flight_id, stamps)
+        return merge_refined(stamps, T, [processed]) if processed is not None else (stamps, T)
+
+    def _processed_span(
+        self, flight_id: str, recorded_ns: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+        """The reprocessed poses within the recorded span (the onboard log may cover more than
+        this flight); None if there are none (an unreadable file is logged and ignored)."""
+        path = self.catalog.side_path(flight_id, PROCESSED_SUFFIX)
+        if not path.is_file() or recorded_ns.size == 0:
+            return None
+        try:
+            stamps, T = parse_tum(path.read_text(), source=str(path))
+        except (OSError, TumFormatError) as exc:
+            log.warning("ignoring the reprocessed trajectory of %s: %s", flight_id, exc)
+            return None
+        inside = (stamps >= recorded_ns[0]) & (stamps <= recorded_ns[-1])
+        return (stamps[inside], T[inside]) if inside.any() else None
 
     def start_recording(self, drone_id: str) -> str:
         """Operator start; raises :class:`RecordingRefused` below the free-space floor."""
@@ -172,6 +194,8 @@ class FlightLibrary:
             raise FlightBusy(f"flight {flight_id} is recording; stop it first")
         if self.pulls.is_pulling(flight_id):
             raise FlightBusy(f"the onboard log of {flight_id} is being pulled; try again later")
+        if self.reprocessing.is_running(flight_id):
+            raise FlightBusy(f"flight {flight_id} is being reprocessed; try again later")
         self.catalog.delete(flight_id)
 
     def pull_onboard(self, flight_id: str, name: str | None = None) -> dict[str, Any]:
@@ -189,3 +213,15 @@ class FlightLibrary:
         if path.is_symlink() or not path.is_file():
             raise FlightNotFound(f"flight {flight_id} has no onboard log here")
         return path
+
+    def reprocess(self, flight_id: str, after: AfterReprocess | None = None) -> dict[str, Any]:
+        """Start reprocessing a finished flight from its onboard raw log (pulled first if need
+        be); :class:`FlightBusy` while it records or is already being reprocessed."""
+        info = self.info(flight_id)
+        if self._recorder is not None and self._recorder.is_open(flight_id):
+            raise FlightBusy(f"flight {flight_id} is recording; stop it or land first")
+        return self.reprocessing.start(info, after)
+
+    def reprocess_status(self, flight_id: str) -> dict[str, Any]:
+        self.path_of(flight_id)
+        return self.reprocessing.status(flight_id)

@@ -40,6 +40,7 @@ from server.images.poses import PoseHistory
 from server.images.store import (
     RETAG_FLIGHT,
     RETAG_REFINED_PATH,
+    RETAG_REPROCESSED,
     ImageRecord,
     ImageStore,
     safe_name,
@@ -392,14 +393,24 @@ class ImageService:
         return stored, created
 
     # -- retagging and export ----------------------------------------------------------------
-    def retag_flight(self, flight_id: str) -> list[tuple[ImageRecord, tagging.TagChange]]:
+    def retag_flight(
+        self, flight_id: str, cause: str = RETAG_FLIGHT
+    ) -> list[tuple[ImageRecord, tagging.TagChange]]:
         """Recompute every image's tag against the flight's recorded trajectory (all poses,
         after any reprocessing); records and returns the changes."""
         stamps, T = self.flights.trajectory(flight_id)
         if stamps.size == 0:
             return []
         records = self.store.records(flight_id)
-        return self._retag(flight_id, records, stamps, T, RETAG_FLIGHT, live=False)
+        return self._retag(flight_id, records, stamps, T, cause, live=False)
+
+    def retag_reprocessed(self, flight_id: str) -> int:
+        """After a reprocessing (:mod:`server.flights.reprocess`): every tag against the new
+        trajectory, each change recorded with that cause; how many changed."""
+        changes = self.retag_flight(flight_id, RETAG_REPROCESSED)
+        for record, _ in changes:
+            self._notify(record)  # the gallery and the frusta follow
+        return len(changes)
 
     def _retag(
         self,

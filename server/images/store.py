@@ -99,7 +99,8 @@ class ImageRecord:
 
     def with_retag(self, change: TagChange, cause: str, at_ns: int | None = None) -> ImageRecord:
         """The record with ``change``'s tag, the change appended to its history with why
-        (:data:`RETAG_REFINED_PATH`, :data:`RETAG_FLIGHT`) and when (ns, wall clock)."""
+        (:data:`RETAG_REFINED_PATH`, :data:`RETAG_FLIGHT`, :data:`RETAG_REPROCESSED`) and
+        when (ns, wall clock)."""
         when = time.time_ns() if at_ns is None else at_ns
         entry = {**change.to_dict(), "cause": cause, "at_ns": when}
         return replace(self, tag=change.tag, retags=(*self.retags, entry))
@@ -109,6 +110,8 @@ RETAG_REFINED_PATH = "refined path"
 """A live image retagged when the agent's ``/tam/path`` covering its exposure arrived."""
 RETAG_FLIGHT = "flight trajectory"
 """Retagged against the flight's recorded trajectory (export, the retag request)."""
+RETAG_REPROCESSED = "reprocessed flight"
+"""Retagged after the flight was reprocessed from its onboard log (hindsight pose graph)."""
 
 
 def safe_name(original: str | None, fallback: str) -> str:

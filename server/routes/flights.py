@@ -139,6 +139,33 @@ async def onboard_status(flight_id: str, library: LibraryDep, _: ViewerDep) -> d
         raise _not_found(exc) from None
 
 
+@router.post("/{flight_id}/reprocess", status_code=status.HTTP_202_ACCEPTED)
+async def reprocess(
+    flight_id: str, request: Request, library: LibraryDep, _: OperatorDep
+) -> dict[str, Any]:
+    """Solve the flight again from its onboard raw log (pulled first if it is not here) with
+    ``tam process``'s pipeline, hindsight pose graph included, then retag its images; poll
+    ``GET .../reprocess`` for progress."""
+    images = getattr(request.app.state, "images", None)
+    after = images.retag_reprocessed if images is not None else None
+    try:
+        return library.reprocess(flight_id, after)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    except FlightBusy as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+
+
+@router.get("/{flight_id}/reprocess")
+async def reprocess_status(flight_id: str, library: LibraryDep, _: ViewerDep) -> dict[str, Any]:
+    """``{"state": "none"|"pulling"|"processing"|"done"|"error", "progress", "error",
+    "warning", "poses", "sweeps", "knots_smoothed", "retagged", "seconds"}``."""
+    try:
+        return library.reprocess_status(flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+
+
 @router.get("/{flight_id}/onboard.mcap")
 async def download_onboard(
     flight_id: str, request: Request, library: LibraryDep, _: ViewerDep

@@ -67,6 +67,8 @@ function flightRow(body, id) {
     tr = el("flight-row").content.firstElementChild.cloneNode(true);
     tr.dataset.flight = id;
     tr.querySelector(".flight-replay").addEventListener("click", () => startReplay(id));
+    tr.querySelector(".flight-reprocess").addEventListener("click", () => startReprocess(id));
+    pollReprocess(id);
     const link = tr.querySelector(".flight-download");
     link.href = `/api/flights/${encodeURIComponent(id)}/log.mcap`;
     link.setAttribute("download", `${id}.mcap`);
@@ -94,12 +96,93 @@ function renderFlights(flights) {
     const button = tr.querySelector(".flight-replay");
     button.disabled = f.state === "recording" || f.state === "corrupt";
     button.title = button.disabled ? `cannot replay a ${f.state} flight` : "replay this flight";
+    tr.dataset.state = f.state;
+    const refine = tr.querySelector(".flight-reprocess");
+    refine.disabled = f.state === "recording" || reprocessing.has(f.id);
     return tr;
   });
   rows.forEach((tr, i) => {
     if (body.children[i] !== tr) body.insertBefore(tr, body.children[i] || null);
   });
   while (body.children.length > rows.length) body.lastElementChild.remove();
+}
+
+// -- reprocessing (POST/GET /api/flights/{id}/reprocess) ---------------------------------------
+
+const REPROCESS_POLL_MS = 1000;
+const reprocessing = new Set(); // flight ids whose job runs
+
+function flightRowOf(id) {
+  return el("flights").querySelector(`tr.flight[data-flight="${CSS.escape(id)}"]`);
+}
+
+function percent(x) {
+  return `${Math.round(100 * Math.min(Math.max(x || 0, 0), 1))} %`;
+}
+
+function showReprocess(id, s) {
+  const tr = flightRowOf(id);
+  if (!tr) return;
+  const running = s.state === "pulling" || s.state === "processing";
+  const bar = tr.querySelector(".flight-reprocess-progress");
+  bar.classList.toggle("hidden", !running);
+  bar.value = running ? s.progress || 0 : 0;
+  const label = tr.querySelector(".flight-reprocess-state");
+  let text = "";
+  if (s.state === "pulling") text = `pulling the onboard log ${percent(s.progress)}`;
+  else if (s.state === "processing") text = `reprocessing ${percent(s.progress)}`;
+  else if (s.state === "done") {
+    text = s.poses ? `refined: ${s.retagged} photo tag${s.retagged === 1 ? "" : "s"} updated`
+      : "refined";
+  } else if (s.state === "error") text = `refine failed: ${s.error}`;
+  else if (s.state === "refused") text = s.error;
+  setText(label, text);
+  label.title = s.warning ? `onboard log damaged: ${s.warning}` : "";
+  label.classList.toggle("error", s.state === "error" || s.state === "refused");
+  const refine = tr.querySelector(".flight-reprocess");
+  refine.disabled = running || tr.dataset.state === "recording";
+  refine.textContent = s.state === "done" ? "Refine again" : "Refine";
+}
+
+async function pollReprocess(id) {
+  let s;
+  try {
+    const r = await fetch(`/api/flights/${encodeURIComponent(id)}/reprocess`,
+      { credentials: "same-origin" });
+    if (!r.ok) return;
+    s = await r.json();
+  } catch (err) {
+    return; // the live banner says when the server is unreachable
+  }
+  const running = s.state === "pulling" || s.state === "processing";
+  if (running) reprocessing.add(id);
+  else reprocessing.delete(id);
+  showReprocess(id, s);
+  if (running) setTimeout(() => pollReprocess(id), REPROCESS_POLL_MS);
+}
+
+async function startReprocess(id) {
+  let r;
+  try {
+    r = await fetch(`/api/flights/${encodeURIComponent(id)}/reprocess`, {
+      method: "POST",
+      credentials: "same-origin",
+    });
+  } catch (err) {
+    showReprocess(id, { state: "refused", error: "the server is unreachable" });
+    return;
+  }
+  if (r.status === 403) {
+    showReprocess(id, { state: "refused", error: "log in as operator to refine" });
+    return;
+  }
+  if (!r.ok && r.status !== 409) { // 409: already running, so just follow it
+    const body = await r.json().catch(() => ({}));
+    showReprocess(id, { state: "refused", error: body.detail || `HTTP ${r.status}` });
+    return;
+  }
+  reprocessing.add(id);
+  pollReprocess(id);
 }
 
 async function loadFlights() {

@@ -4,10 +4,11 @@ Flying, the agent matches each sweep once and its poses are final (the forward p
 log holds those. After landing the whole flight can be solved again at once: the onboard raw log
 (pulled first if it is not here yet: :mod:`server.flights.pull`) goes through the same
 registration, odometry, mapping and hindsight pose graph as ``tam process`` (default
-configuration, the log's own zero angle), in a child process so the server stays responsive.
-The trajectory is written atomically as ``<id>.processed.tum``; from then on it is the flight's
-trajectory where it covers it (:meth:`FlightLibrary.trajectory`), and ``after`` (the image
-service's retag) recomputes the photos' tags against it, each change recorded.
+configuration, the log's own zero angle), in a child interpreter
+(:mod:`server.flights.reprocess_child`) so the server stays responsive. The trajectory is
+written atomically as ``<id>.processed.tum``; from then on it is the flight's trajectory where
+it covers it (:meth:`FlightLibrary.trajectory`), and ``after`` (the image service's retag)
+recomputes the photos' tags against it, each change recorded.
 
 At most one job per flight; ``state`` goes ``pulling`` → ``processing`` → ``done`` | ``error``,
 with ``progress`` (0–1) of the current stage.
@@ -15,18 +16,19 @@ with ``progress`` (0–1) of the current stage.
 
 from __future__ import annotations
 
+import json
 import logging
-import multiprocessing
 import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from multiprocessing.connection import Connection
-from multiprocessing.sharedctypes import Synchronized
 from pathlib import Path
 from typing import Any
 
+from server.flights import reprocess_child as child_protocol
 from server.flights.catalog import Catalog
 from server.flights.errors import FlightBusy, PullError
 from server.flights.ids import ONBOARD_SUFFIX, PROCESSED_PART_SUFFIX, PROCESSED_SUFFIX
@@ -35,8 +37,8 @@ from server.flights.stats import FlightInfo
 
 log = logging.getLogger(__name__)
 
-POLL_S = 0.2
-"""How often the job thread looks at its child process."""
+CHILD_MODULE = "server.flights.reprocess_child"
+"""Run as ``python -m``: a fresh interpreter (the server's threads are never forked)."""
 
 AfterReprocess = Callable[[str], int]
 """Called with the flight id once its processed trajectory is in place; returns how many image
@@ -60,38 +62,6 @@ class ReprocessStatus:
     knots_smoothed: int = 0
     retagged: int = 0
     seconds: float = 0.0
-
-
-def process_to_tum(raw: str, out: str, progress: Synchronized[float], conn: Connection) -> None:
-    """Child process: ``tam process`` ``raw`` into the TUM file ``out``; sends a summary dict
-    (or ``{"error": ...}``) on ``conn``."""
-    try:
-        from agent.odometry.config import TamConfig
-        from agent.offline.log_data import load_raw_log, write_tum
-        from agent.offline.process import process_log
-
-        def on_progress(done: int, total: int) -> None:
-            progress.value = done / max(total, 1)
-
-        data = load_raw_log(Path(raw))
-        if not data.scans:
-            raise ReprocessError(f"{Path(raw).name} holds no laser scans")
-        result = process_log(data, TamConfig(), on_progress=on_progress)
-        if not len(result.trajectory):
-            raise ReprocessError(f"{Path(raw).name}: the odometry produced no poses")
-        write_tum(Path(out), result.trajectory)
-        conn.send(
-            {
-                "poses": len(result.trajectory),
-                "sweeps": len(result.sweeps),
-                "knots_smoothed": result.knots_smoothed,
-                "warning": data.damage or None,
-            }
-        )
-    except Exception as exc:  # reported to the job, which fails with it
-        conn.send({"error": f"{type(exc).__name__}: {exc}"})
-    finally:
-        conn.close()
 
 
 class Reprocessor:
@@ -182,39 +152,39 @@ class Reprocessor:
                 self._pulls.pop(flight.id, None)
 
     def _process(self, flight_id: str, raw: Path, status: ReprocessStatus) -> dict[str, Any]:
+        """Run :mod:`server.flights.reprocess_child` over ``raw``; its summary."""
         part = self._catalog.side_path(flight_id, PROCESSED_PART_SUFFIX)
-        ctx = multiprocessing.get_context("spawn")  # never fork a server with live threads
-        progress = ctx.Value("d", 0.0)
-        receive, send = ctx.Pipe(duplex=False)
-        child = ctx.Process(
-            target=process_to_tum,
-            args=(str(raw), str(part), progress, send),
-            name=f"reprocess-{flight_id}",
-            daemon=True,
-        )
-        child.start()
-        send.close()
+        command = [sys.executable, "-m", CHILD_MODULE, str(raw), str(part)]
         summary: dict[str, Any] | None = None
-        try:
-            while summary is None:
-                if receive.poll(POLL_S):
-                    try:
-                        summary = receive.recv()
-                    except EOFError:
-                        break
-                status.progress = float(progress.value)
-                if summary is None and not child.is_alive() and not receive.poll(0):
-                    break
-            child.join(timeout=10.0)
-        finally:
-            receive.close()
-            if child.is_alive():
-                child.kill()
-        if summary is None:
+        error: str | None = None
+        with subprocess.Popen(
+            command,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        ) as child:
+            assert child.stdout is not None
+            for line in child.stdout:
+                kind, _, text = line.rstrip("\n").partition(" ")
+                if kind == child_protocol.PROGRESS:
+                    status.progress = _fraction(text)
+                elif kind == child_protocol.RESULT:
+                    summary = json.loads(text)
+                elif kind == child_protocol.ERROR:
+                    error = text
+                else:
+                    log.info("reprocessing %s: %s", flight_id, line.rstrip())
+        if summary is None or child.returncode != 0:
             part.unlink(missing_ok=True)
-            raise ReprocessError(f"the processing child died (exit code {child.exitcode})")
-        if "error" in summary:
-            part.unlink(missing_ok=True)
-            raise ReprocessError(f"{raw.name}: {summary['error']}")
+            reason = error or f"the processing child exited with status {child.returncode}"
+            raise ReprocessError(f"{raw.name}: {reason}")
         os.replace(part, self._catalog.side_path(flight_id, PROCESSED_SUFFIX))
         return summary
+
+
+def _fraction(text: str) -> float:
+    try:
+        return min(max(float(text), 0.0), 1.0)
+    except ValueError:
+        return 0.0

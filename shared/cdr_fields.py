@@ -103,6 +103,28 @@ def odometry_stamp_pose(data: bytes) -> tuple[int, PoseRow]:
         return msg.header.stamp.to_ns(), _row(msg.pose.pose)
 
 
+_VEC3 = struct.Struct("<3d")
+_IMU_TAIL = (4 + 9 + 3 + 9 + 3 + 9) * 8
+"""Bytes after the header: orientation, its covariance, angular velocity, its covariance,
+linear acceleration, its covariance (float64)."""
+_IMU_ANGULAR_VELOCITY = (4 + 9) * 8
+
+
+def imu_stamp_angular_velocity(data: bytes) -> tuple[int, tuple[float, float, float]]:
+    """``sensor_msgs/Imu`` → (header stamp ns, angular velocity x, y, z rad/s)."""
+    try:
+        stamp_ns, pos = _stamp_and_end_of_header(data)
+        pos = _align(pos, 8)
+        if pos + _IMU_TAIL != len(data):
+            raise _Unwalkable
+        x, y, z = _VEC3.unpack_from(data, pos + _IMU_ANGULAR_VELOCITY)
+        return stamp_ns, (x, y, z)
+    except (_Unwalkable, struct.error):
+        msg = msgs.decode(msgs.Imu, data)
+        w = msg.angular_velocity
+        return msg.header.stamp.to_ns(), (w.x, w.y, w.z)
+
+
 def pose_stamped_stamp_pose(data: bytes) -> tuple[int, PoseRow]:
     """``geometry_msgs/PoseStamped`` → (header stamp ns, pose row)."""
     try:

@@ -36,7 +36,13 @@ from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
 from shared import conversions as conv
 from shared import msgs
 from shared.timeutil import NS_PER_S
-from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+from shared.topics import (
+    TOPIC_FC_ODOMETRY,
+    TOPIC_IMU,
+    TOPIC_JOINT_STATES,
+    TOPIC_SCAN,
+    TOPIC_TF_STATIC,
+)
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -135,7 +141,13 @@ class _Ro:
     T_odom_base: FloatArray
 
 
-_Item = Scan | _Encoder | _Ro | None
+@dataclass(frozen=True, slots=True)
+class _Gyro:
+    stamp_ns: int
+    rate_rad_s: tuple[float, float, float]
+
+
+_Item = Scan | _Encoder | _Ro | _Gyro | None
 
 
 class LivePipeline:
@@ -200,6 +212,10 @@ class LivePipeline:
             ranges = np.asarray(msg.ranges, dtype=np.float64)
             stamp = msg.header.stamp.to_ns()
             self._enqueue(Scan(stamp, ranges, period_ns) if period_ns else Scan(stamp, ranges))
+        elif topic == TOPIC_IMU and isinstance(msg, msgs.Imu):
+            if self._odometry.wants_gyro:  # only the bootstrap uses it
+                w = msg.angular_velocity
+                self._enqueue(_Gyro(msg.header.stamp.to_ns(), (w.x, w.y, w.z)))
         elif topic == TOPIC_JOINT_STATES and isinstance(msg, msgs.JointState):
             if msg.position.size:
                 self._enqueue(_Encoder(msg.header.stamp.to_ns(), float(msg.position[0])))
@@ -282,6 +298,9 @@ class LivePipeline:
         enc = [i for i in items if isinstance(i, _Encoder)]
         ro = [i for i in items if isinstance(i, _Ro)]
         scans = [i for i in items if isinstance(i, Scan)]
+        gyro = [i for i in items if isinstance(i, _Gyro)]
+        if gyro:
+            self._odometry.gyro.append([g.stamp_ns for g in gyro], [g.rate_rad_s for g in gyro])
         if enc:
             self._encoder.append([e.stamp_ns for e in enc], [e.raw_rad for e in enc])
         if ro:
@@ -316,6 +335,7 @@ class LivePipeline:
         if len(self._odometry.ro) > 2:
             oldest = self._pending[0].t0_ns if self._pending else self._odometry.ro.last_ns
             self._odometry.ro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
+            self._odometry.gyro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
 
     def _process(self, sweep: Sweep) -> None:
         if self._odometry.seeds_badly(sweep):

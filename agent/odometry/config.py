@@ -83,6 +83,12 @@ class MatchingConfig(_Section):
         description="sweeps after the second whose mean correction rate re-deskews the first "
         "(the sweeps up to then are redone against it; 1: the third sweep's rate)",
     )
+    first_sweep_gyro: bool = Field(
+        True,
+        description="when the log or the FC has /imu/data, the first sweep's yaw rate comes from "
+        "the gyro (its bias fitted to the sweeps after it), not from their mean rate: RO's "
+        "heading wanders within that second and the frame keeps it",
+    )
     min_first_sweep_fraction: float = Field(
         0.5,
         ge=0.0,

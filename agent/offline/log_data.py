@@ -15,6 +15,7 @@ from agent.rawlog import RawLogError, RawLogReader
 from shared import conversions as conv
 from shared import msgs, se3
 from shared.cdr_fields import (
+    imu_stamp_angular_velocity,
     joint_stamp_position,
     odometry_stamp_pose,
     pose_stamped_stamp_pose,
@@ -23,6 +24,7 @@ from shared.timeutil import NS_PER_S
 from shared.topics import (
     TOPIC_FC_ODOMETRY,
     TOPIC_GROUND_TRUTH,
+    TOPIC_IMU,
     TOPIC_JOINT_STATES,
     TOPIC_SCAN,
     TOPIC_TF_STATIC,
@@ -69,6 +71,10 @@ class RawLogData:
     encoder_raw_rad: FloatArray
     scans: list[Scan] = field(default_factory=list)
     damage: str | None = None
+    imu_stamps_ns: IntArray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    """``/imu/data`` stamps (optional topic: empty without it)..."""
+    gyro_rad_s: FloatArray = field(default_factory=lambda: np.empty((0, 3)))
+    """...and its angular velocities ``(N, 3)`` in ``base_link``."""
 
     @property
     def duration_s(self) -> float:
@@ -112,8 +118,8 @@ def load_poses(path: Path, topic: str) -> PoseSeries:
 def load_raw_log(
     path: Path, *, zero_angle_rad: float | None = None, ground_truth: bool = True
 ) -> RawLogData:
-    """Read scans, encoder, RO, ground truth (unless ``ground_truth=False``) and the mount
-    transform. Raises ``RawLogError``.
+    """Read scans, encoder, RO, the IMU's gyro (if logged), ground truth (unless
+    ``ground_truth=False``) and the mount transform. Raises ``RawLogError``.
 
     θ uses ``zero_angle_rad`` if given, else the log's ``calibration`` metadata, else 0 (warned).
     A damaged log yields what was readable up to the damage (``damage`` says what was lost).
@@ -137,9 +143,13 @@ def load_raw_log(
     enc_t: list[int] = []
     enc_p: list[float] = []
     scans: list[Scan] = []
+    imu_t: list[int] = []
+    imu_w: list[tuple[float, float, float]] = []
     wanted = [TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY, TOPIC_TF_STATIC]
     if ground_truth and TOPIC_GROUND_TRUTH in topics:
         wanted.append(TOPIC_GROUND_TRUTH)
+    if TOPIC_IMU in topics:
+        wanted.append(TOPIC_IMU)
     try:
         for raw in reader.raw_messages(wanted, log_time_order=False):
             topic, data = raw.topic, raw.data
@@ -158,6 +168,10 @@ def load_raw_log(
                 gt_T.append(row)
             elif topic == TOPIC_SCAN:
                 scans.append(_scan(msgs.decode(msgs.LaserScan, data)))
+            elif topic == TOPIC_IMU:
+                stamp_ns, rate = imu_stamp_angular_velocity(data)
+                imu_t.append(stamp_ns)
+                imu_w.append(rate)
             elif T_base_mount is None:
                 T_base_mount = _mount(msgs.decode(msgs.TFMessage, data))
     except msgs.MessageDecodeError as exc:
@@ -174,6 +188,7 @@ def load_raw_log(
     if len(ro_t) < 2 or len(enc_t) < 2 or len(scans) < 2:
         raise RawLogError(f"{path}: too few scans, encoder or odometry messages to process")
     enc_order = np.argsort(np.asarray(enc_t), kind="stable")
+    imu_order = np.argsort(np.asarray(imu_t, dtype=np.int64), kind="stable")
     return RawLogData(
         path=path,
         zero_angle_rad=float(zero_angle_rad),
@@ -184,6 +199,8 @@ def load_raw_log(
         encoder_raw_rad=np.asarray(enc_p)[enc_order],
         scans=sorted(scans, key=lambda s: s.stamp_ns),
         damage=damage,
+        imu_stamps_ns=np.asarray(imu_t, dtype=np.int64)[imu_order],
+        gyro_rad_s=np.asarray(imu_w, dtype=np.float64).reshape(-1, 3)[imu_order],
     )
 
 

@@ -71,6 +71,7 @@ def process_log(
     assembler = SweepAssembler(encoder, data.T_base_mount, config.registration)
     odometry = LidarOdometry(config)
     odometry.ro.append(data.ro.stamps_ns, data.ro.T)
+    odometry.gyro.append(data.imu_stamps_ns, data.gyro_rad_s)
     results: list[SweepResult] = []
 
     def sweeps() -> Generator[Sweep, None, None]:

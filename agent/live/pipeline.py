@@ -4,7 +4,8 @@
 :meth:`LivePipeline.feed` runs in the flight loop and never waits on odometry: each RO sample
 becomes a corrected pose at once (the latest correction applied to RO, as
 ``LidarOdometry.corrected_poses`` does past the last sweep), while scans, encoder and RO samples
-go through one bounded queue to a single worker thread that assembles and matches sweeps.
+(and, until the first sweep is re-deskewed, the IMU's gyro) go through one bounded queue to a
+single worker thread that assembles and matches sweeps.
 
 After each sweep the worker also hands ``on_path`` the final corrected poses of the knot
 interval that sweep settled (:class:`RefinedPath`: ``correction.corrections_at(t) @ RO(t)`` from

@@ -20,7 +20,7 @@ from fastapi import FastAPI
 from playwright.sync_api import Page, ViewportSize, sync_playwright
 
 from server.app import Extension, create_app
-from server.settings import ServerSettings
+from server.settings import ServerSettings, load_settings
 from server.viz import viz_extension
 from shared import msgs
 from shared.conversions import header, odometry_msg
@@ -71,6 +71,23 @@ def dev_settings(data_dir: Path, **values: Any) -> ServerSettings:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     return ServerSettings(**{"dev": True, "data_dir": data_dir, "port": 0, **values,
                              "zenoh_listen": [endpoint]})  # fmt: skip
+
+
+OPERATOR_PASSWORD = "operator-password-1"
+VIEWER_PASSWORD = "viewer-password-1"
+
+
+def login_settings(data_dir: Path, **values: Any) -> ServerSettings:
+    """Settings with logins (not dev mode): the operator and viewer passwords above, the Zenoh
+    router on a free loopback port."""
+    return load_settings(
+        operator_password=OPERATOR_PASSWORD,
+        viewer_password=VIEWER_PASSWORD,
+        secret_key="a-test-secret-key-that-is-long-enough",
+        zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
+        data_dir=data_dir,
+        **values,
+    )
 
 
 @contextlib.contextmanager

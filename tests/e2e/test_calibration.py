@@ -17,10 +17,8 @@ import pytest
 from playwright.sync_api import Page, expect
 
 from server.calibration import calibration_extension
-from server.settings import load_settings
-from tests.e2e.conftest import free_port, serving
+from tests.e2e.conftest import OPERATOR_PASSWORD, login_settings, serving
 
-OPERATOR_PASSWORD = "operator-password-1"
 START_TIMEOUT_S = 20.0
 AGENT_TIMEOUT_MS = 60_000
 SIM_TRUE_ZERO_RAD = 0.0375  # the static scenario's zero angle (DEFAULT_ZERO_ANGLE_RAD)
@@ -34,14 +32,7 @@ class Station:
 
 @pytest.fixture
 def station(tmp_path: Path) -> Iterator[Station]:
-    settings = load_settings(
-        operator_password=OPERATOR_PASSWORD,
-        viewer_password="viewer-password-1",
-        secret_key="a-test-secret-key-that-is-long-enough",
-        zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
-        data_dir=tmp_path / "data",
-    )
-    with serving(settings, [calibration_extension]) as live:
+    with serving(login_settings(tmp_path / "data"), [calibration_extension]) as live:
         yield Station(live.base_url, live.zenoh_endpoint)
 
 

@@ -20,11 +20,15 @@ from playwright.sync_api import Page, expect
 
 from server.flights import flights_extension
 from server.images import images_extension
-from server.settings import load_settings
 from shared.tum import parse_tum
-from tests.e2e.conftest import LiveServer, free_port, serving
+from tests.e2e.conftest import (
+    OPERATOR_PASSWORD,
+    VIEWER_PASSWORD,
+    LiveServer,
+    login_settings,
+    serving,
+)
 
-OPERATOR_PASSWORD = "operator-password-1"
 FLIGHT_S = 8.0
 """Long enough for the odometry to bootstrap (five sweeps) and run a few sweeps more."""
 AGENT_TIMEOUT_S = 60.0
@@ -33,14 +37,7 @@ REFINED_TIMEOUT_MS = 120_000
 
 @pytest.fixture
 def station(tmp_path: Path) -> Iterator[LiveServer]:
-    settings = load_settings(
-        operator_password=OPERATOR_PASSWORD,
-        viewer_password="viewer-password-1",
-        secret_key="a-test-secret-key-that-is-long-enough",
-        zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
-        data_dir=tmp_path / "data",
-        min_free_mb=0,
-    )
+    settings = login_settings(tmp_path / "data", min_free_mb=0)
     with serving(settings, [flights_extension, images_extension]) as live:
         yield live
 
@@ -105,7 +102,7 @@ def test_a_viewer_is_told_to_log_in(page: Page, station: LiveServer) -> None:
     flight_id = flights.recorder.start("d1", by_operator=True)
     flights.recorder.stop("d1", by_operator=True, wait_s=5.0)
     login = page.request.post(f"{station.base_url}/api/login",
-                              data={"password": "viewer-password-1"})  # fmt: skip
+                              data={"password": VIEWER_PASSWORD})  # fmt: skip
     assert login.ok and login.json()["role"] == "viewer"
     page.goto(station.base_url + "/")
     row = page.locator(f'#flights tr.flight[data-flight="{flight_id}"]')

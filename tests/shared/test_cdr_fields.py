@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from shared import conversions as conv
 from shared import msgs, se3
 from shared.cdr_fields import (
+    imu_stamp_angular_velocity,
     joint_stamp_position,
     odometry_stamp_pose,
     path_frame_stamps_poses,
@@ -52,6 +53,17 @@ def test_pose_fields_equal_the_decoded_message(
         assert fields(msgs.encode(msg)) == (stamp_ns, (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
 
 
+@given(stamps, st.lists(floats, min_size=6, max_size=6), frame_ids)
+def test_imu_angular_velocity_equals_the_decoded_message(
+    stamp_ns: int, values: list[float], frame: str
+) -> None:
+    R = se3.from_rotvec_translation(np.clip(values[3:], -3, 3), np.zeros(3))[:3, :3]
+    msg = conv.imu_msg(stamp_ns, R, values[:3], [0.0, 0.0, 9.81])
+    msg.header.frame_id = frame
+    w = msg.angular_velocity
+    assert imu_stamp_angular_velocity(msgs.encode(msg)) == (stamp_ns, (w.x, w.y, w.z))
+
+
 def _path(stamps_ns: list[int], frame: str, pose_frames: list[str]) -> msgs.Path:
     poses = []
     for i, (t, pose_frame) in enumerate(zip(stamps_ns, pose_frames, strict=True)):
@@ -81,6 +93,7 @@ def test_path_fields_equal_the_decoded_message(
         (joint_stamp_position, conv.joint_state_msg(1, 0.5, 3.0)),
         (odometry_stamp_pose, conv.odometry_msg(1, np.eye(4), np.zeros(3), np.zeros(3))),
         (pose_stamped_stamp_pose, conv.pose_stamped_msg(1, np.eye(4))),
+        (imu_stamp_angular_velocity, conv.imu_msg(1, np.eye(3), [0.1, 0.2, 0.3], [0, 0, 9.8])),
         (path_frame_stamps_poses, _path([1, 2, 3], "odom", ["odom"] * 3)),
     ],
 )

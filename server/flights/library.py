@@ -68,7 +68,8 @@ class FlightLibrary:
         )
 
     def close(self) -> None:
-        """Finish every recording (complete files)."""
+        """Stop reprocessing jobs and finish every recording (complete files)."""
+        self.reprocessing.close()
         if self._recorder is not None:
             self._recorder.close()
 

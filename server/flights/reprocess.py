@@ -74,6 +74,17 @@ class Reprocessor:
         self._lock = threading.Lock()
         self._status: dict[str, ReprocessStatus] = {}
         self._pulls: dict[str, PullStatus] = {}
+        self._children: dict[str, subprocess.Popen[str]] = {}
+        self._closing = False
+
+    def close(self) -> None:
+        """Stop every running job's child (server shutdown): its part file is removed and the
+        flight keeps the trajectory it had."""
+        with self._lock:
+            self._closing = True
+            children = list(self._children.values())
+        for child in children:
+            child.kill()
 
     def status(self, flight_id: str) -> dict[str, Any]:
         """The job's status; ``done`` for a flight reprocessed before (this server run or an
@@ -164,6 +175,11 @@ class Reprocessor:
             stderr=subprocess.STDOUT,
             text=True,
         ) as child:
+            with self._lock:
+                self._children[flight_id] = child
+                closing = self._closing
+            if closing:
+                child.kill()
             assert child.stdout is not None
             for line in child.stdout:
                 kind, _, text = line.rstrip("\n").partition(" ")
@@ -175,8 +191,13 @@ class Reprocessor:
                     error = text
                 else:
                     log.info("reprocessing %s: %s", flight_id, line.rstrip())
-        if summary is None or child.returncode != 0:
+        with self._lock:
+            self._children.pop(flight_id, None)
+            closing = self._closing
+        if summary is None or child.returncode != 0 or closing:
             part.unlink(missing_ok=True)
+            if closing:
+                raise ReprocessError("stopped: the server shut down")
             reason = error or f"the processing child exited with status {child.returncode}"
             raise ReprocessError(f"{raw.name}: {reason}")
         os.replace(part, self._catalog.side_path(flight_id, PROCESSED_SUFFIX))

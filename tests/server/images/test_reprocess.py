@@ -22,6 +22,7 @@ from agent.odometry.config import TamConfig
 from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import process_log
 from agent.sim.runner import write_sim_log
+from server.flights import reprocess
 from server.images.store import RETAG_REPROCESSED
 from shared import camera, msgs, tagging
 from shared.conversions import odometry_msg
@@ -60,7 +61,8 @@ def agent_logs(tmp_path: Path, sim_log: Path, drone: zenoh.Session) -> Iterator[
     counters = CommandCounters()
     queryables = [
         drone.declare_queryable(
-            command_key("d1", command), lambda q, c=command, h=handler: answer(c, h, q, counters)
+            command_key("d1", command),
+            lambda q, c=command, h=handler: answer(c, h, q, counters),
         )
         for command, handler in LogTransfer(folder).handlers().items()
     ]
@@ -193,3 +195,27 @@ def test_without_the_drone_the_pull_fails_with_a_reason(
     status = _finished(client, flight_id)
     assert status["state"] == "error"
     assert "onboard log is needed and could not be pulled" in status["error"]
+
+
+def test_a_server_shutdown_stops_the_child_and_leaves_no_part(
+    client: TestClient,
+    drone: zenoh.Session,
+    sim_data: RawLogData,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(reprocess, "CHILD_MODULE", "tests.server.images.slow_reprocess_child")
+    flight_id = _fly_ro(client, drone, sim_data)
+    folder = Path(client.app.state.flights.folder)  # type: ignore[attr-defined]
+    (folder / f"{flight_id}.onboard.mcap").write_bytes(b"the child never reads it")
+    assert client.post(f"/api/flights/{flight_id}/reprocess").status_code == 202
+    url = f"/api/flights/{flight_id}/reprocess"
+    wait_for(lambda: client.get(url).json()["progress"] == 0.25, deadline_s=20.0,
+             what="the child's progress")  # fmt: skip
+    assert (folder / f"{flight_id}.processed.tum.part").exists()
+    started = time.monotonic()
+    client.app.state.flights.reprocessing.close()  # type: ignore[attr-defined]
+    status = _finished(client, flight_id)
+    assert time.monotonic() - started < 5.0
+    assert status["state"] == "error" and "shut down" in status["error"]
+    assert not (folder / f"{flight_id}.processed.tum.part").exists()
+    assert not (folder / f"{flight_id}.processed.tum").exists()

@@ -90,13 +90,15 @@ class FlightLibrary:
         return infos
 
     def info(self, flight_id: str) -> FlightInfo:
-        """The flight's stats (live while it records) with its metadata."""
+        """The flight's stats (live while it records) with its metadata and refine state."""
         self.path_of(flight_id)
         if self._recorder is not None:
             live = self._recorder.live_info(flight_id)
             if live is not None:
                 return live
-        return self.catalog.info(flight_id)
+        info = self.catalog.info(flight_id)
+        refine = str(self.reprocessing.status(flight_id)["state"])
+        return info if refine == info.refine else info.model_copy(update={"refine": refine})
 
     def active_flight(self, drone_id: str) -> str | None:
         return None if self._recorder is None else self._recorder.active_flight(drone_id)

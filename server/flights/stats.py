@@ -42,6 +42,9 @@ class FlightInfo(BaseModel):
     error: str | None = None
     """Why a corrupt file cannot be read, or what a recovered one lost."""
     metadata: dict[str, dict[str, str]] = {}
+    refine: str = "none"
+    """Its reprocessing (:mod:`server.flights.reprocess`): ``none``, ``pulling``, ``processing``,
+    ``done`` or ``error`` (details at ``GET /api/flights/{id}/reprocess``)."""
 
 
 @dataclass(slots=True)

@@ -88,6 +88,8 @@ def test_refine_a_flight_from_its_row(
     expect(state).to_contain_text("refined", timeout=REFINED_TIMEOUT_MS)
     expect(row.locator(".flight-reprocess")).to_have_text("Refine again")
     expect(row.locator(".flight-reprocess-progress")).to_be_hidden()
+    page.reload()  # a refined flight says so on a fresh page (from the listing's state)
+    expect(state).to_contain_text("refined", timeout=20_000)
 
     status = page.request.get(f"{station.base_url}/api/flights/{flight_id}/reprocess").json()
     assert status["state"] == "done" and status["sweeps"] >= 5, status

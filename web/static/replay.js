@@ -68,7 +68,6 @@ function flightRow(body, id) {
     tr.dataset.flight = id;
     tr.querySelector(".flight-replay").addEventListener("click", () => startReplay(id));
     tr.querySelector(".flight-reprocess").addEventListener("click", () => startReprocess(id));
-    pollReprocess(id);
     const link = tr.querySelector(".flight-download");
     link.href = `/api/flights/${encodeURIComponent(id)}/log.mcap`;
     link.setAttribute("download", `${id}.mcap`);
@@ -99,6 +98,10 @@ function renderFlights(flights) {
     tr.dataset.state = f.state;
     const refine = tr.querySelector(".flight-reprocess");
     refine.disabled = f.state === "recording" || reprocessing.has(f.id);
+    if (!reprocessing.has(f.id) && tr.dataset.refine !== f.refine) {
+      tr.dataset.refine = f.refine; // the listing's state; details when it changes
+      if (f.refine && f.refine !== "none") pollReprocess(f.id);
+    }
     return tr;
   });
   rows.forEach((tr, i) => {

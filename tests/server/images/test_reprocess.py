@@ -115,6 +115,7 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     exposure_ns = int(sim_data.ro.stamps_ns[0]) + round(EXPOSURE_AFTER_S * 1e9) + 3_000_000
     before = _upload(client, flight_id, exposure_ns)
     assert client.get(f"/api/flights/{flight_id}/reprocess").json()["state"] == "none"
+    assert client.get("/api/flights").json()[0]["refine"] == "none"
 
     started = client.post(f"/api/flights/{flight_id}/reprocess")
     assert started.status_code == 202, started.text
@@ -125,6 +126,9 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     assert status["progress"] == 1.0 and status["retagged"] == 1 and status["error"] is None
     assert status["poses"] == len(sim_data.ro) and status["sweeps"] >= 5
     assert client.get(f"/api/flights/{flight_id}/onboard").json()["state"] == "done"
+    listed = {f["id"]: f for f in client.get("/api/flights").json()}
+    assert listed[flight_id]["refine"] == "done"  # the page needs no request per row
+    assert client.get(f"/api/flights/{flight_id}").json()["refine"] == "done"
 
     offline = process_log(sim_data, TamConfig()).trajectory  # what `tam process` gives
     stamps, T = _trajectory(client, flight_id)

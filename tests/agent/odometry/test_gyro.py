@@ -103,3 +103,18 @@ def test_without_an_imu_the_later_sweeps_rate_is_used(seed10: RawLogData) -> Non
     np.testing.assert_array_equal(
         process_log(no_imu, TamConfig()).trajectory.T, process_log(seed10, off).trajectory.T
     )
+
+
+@pytest.mark.parametrize("garble", ["sign", "degrees"])
+def test_a_gyro_in_another_convention_is_refused(
+    seed10: RawLogData, garble: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """An IMU in FRD (or in deg/s) must not bend the frame: the bias check refuses it."""
+    gyro = -seed10.gyro_rad_s if garble == "sign" else np.degrees(seed10.gyro_rad_s)
+    garbled = RawLogData(**{**{f: getattr(seed10, f) for f in RawLogData.__slots__},
+                            "gyro_rad_s": gyro})  # fmt: skip
+    off = TamConfig.model_validate({"matching": {"first_sweep_gyro": False}})
+    np.testing.assert_array_equal(
+        process_log(garbled, TamConfig()).trajectory.T, process_log(seed10, off).trajectory.T
+    )
+    assert "the gyro disagrees with the odometry" in caplog.text

@@ -172,8 +172,10 @@ async def retag_images(flight_id: str, service: ServiceDep, _: OperatorDep) -> d
 async def inspection_zip(flight_id: str, service: ServiceDep, _: ViewerDep) -> StreamingResponse:
     """The pose-tagged inspection log (tags recomputed against the recorded trajectory first)."""
     _flight(service, flight_id)
-    entries, drone = await run_in_threadpool(service.export, flight_id)
+    entries, drone, poses_source = await run_in_threadpool(service.export, flight_id)
     headers = {"Content-Disposition": f'attachment; filename="{flight_id}-inspection.zip"'}
     return StreamingResponse(
-        stream_zip(entries, flight_id, drone), media_type="application/zip", headers=headers
+        stream_zip(entries, flight_id, drone, poses_source),
+        media_type="application/zip",
+        headers=headers,
     )

@@ -46,6 +46,7 @@ from server.images.store import (
     safe_name,
 )
 from server.inspection import ExportImage, ZipEntry
+from server.inspection.readme import POSES_LIVE, POSES_REFINED
 from shared import camera, msgs, se3, tagging
 from shared.cdr_fields import odometry_stamp_pose
 from shared.topics import (
@@ -440,19 +441,22 @@ class ImageService:
             changes.append((updated, change))
         return changes
 
-    def export(self, flight_id: str) -> tuple[list[ZipEntry], str]:
+    def export(self, flight_id: str) -> tuple[list[ZipEntry], str, str]:
         """The zip's entries after retagging against the recorded trajectory (an unreadable
-        log keeps the stored tags: the export of what is stored must not fail), and the drone."""
+        log keeps the stored tags: the export of what is stored must not fail), the drone, and
+        which trajectory the poses come from (for README.txt)."""
         try:
             self.retag_flight(flight_id)
         except Exception:
             self.counters["retag_errors"] += 1
             log.exception("retagging flight %s before export failed", flight_id)
         try:
-            drone = str(getattr(self.flights.info(flight_id), "drone", "") or "")
+            info = self.flights.info(flight_id)
+            drone = str(getattr(info, "drone", "") or "")
+            refined = getattr(info, "refine", None) == "done"
         except Exception:
-            drone = ""
-        return self.zip_entries(flight_id), drone
+            drone, refined = "", False
+        return self.zip_entries(flight_id), drone, POSES_REFINED if refined else POSES_LIVE
 
     def zip_entries(self, flight_id: str) -> list[ZipEntry]:
         """One entry per stored image; live images get the flight's camera intrinsics."""

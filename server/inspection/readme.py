@@ -10,6 +10,7 @@ README_TEMPLATE = """TAM pose-tagged inspection log
 
 Flight: {flight_id}    Drone: {drone}    Images: {n_images} ({n_tagged} tagged, {n_exported} with
 intrinsics in transforms.json / COLMAP)
+Poses: {poses_source}
 
 Contents
   images/           the images as received (JPEG); <stem>.xmp beside each is its XMP sidecar
@@ -52,6 +53,14 @@ Conventions
 
 
 NO_INTRINSICS = "no intrinsics: no usable EXIF focal length, or not the drone camera's size"
+POSES_LIVE = (
+    "as the drone streamed them during the flight (each sweep matched once). Refining the\n"
+    "       flight (Refine in the flight list) solves it again from the onboard log with hindsight."
+)
+POSES_REFINED = (
+    "refined after the flight: solved again from the drone's onboard raw log with\n"
+    "       hindsight (all sweeps at once), where that log covers the flight."
+)
 
 
 def left_out_reason(image: ExportImage) -> str | None:
@@ -61,8 +70,11 @@ def left_out_reason(image: ExportImage) -> str | None:
     return NO_INTRINSICS if image.intrinsics is None else None
 
 
-def readme_text(flight_id: str, drone: str, images: list[ExportImage]) -> str:
-    """The README of a zip of ``images``, listing those left out of transforms.json / COLMAP."""
+def readme_text(
+    flight_id: str, drone: str, images: list[ExportImage], poses_source: str = POSES_LIVE
+) -> str:
+    """The README of a zip of ``images``, listing those left out of transforms.json / COLMAP;
+    ``poses_source`` says which trajectory the poses come from."""
     left_out = [(i.name, r) for i in images if (r := left_out_reason(i)) is not None]
     lines = "".join(f"\n    {name}  {reason}" for name, reason in left_out)
     return README_TEMPLATE.format(
@@ -73,4 +85,5 @@ def readme_text(flight_id: str, drone: str, images: list[ExportImage]) -> str:
         n_exported=len(images) - len(left_out),
         left_out=lines or " none",
         tam_ns=TAM_NS,
+        poses_source=poses_source,
     )

@@ -13,7 +13,7 @@ from pathlib import Path
 from server.inspection.colmap import write_colmap
 from server.inspection.nerfstudio import IMAGES_DIR, write_transforms
 from server.inspection.poses_csv import write_poses_csv
-from server.inspection.readme import readme_text
+from server.inspection.readme import POSES_LIVE, readme_text
 from server.inspection.records import ExportImage
 from server.inspection.xmp import sidecar_name, write_xmp
 
@@ -52,12 +52,14 @@ class _Sink:
         return out
 
 
-def inspection_files(entries: list[ZipEntry], flight_id: str, drone: str) -> dict[str, str]:
+def inspection_files(
+    entries: list[ZipEntry], flight_id: str, drone: str, poses_source: str = POSES_LIVE
+) -> dict[str, str]:
     """The text files of the zip by path."""
     images = [e.image for e in entries]
     cameras_txt, images_txt = write_colmap(images)
     files = {
-        "README.txt": readme_text(flight_id, drone, images),
+        "README.txt": readme_text(flight_id, drone, images, poses_source),
         "poses.csv": write_poses_csv(images),
         "transforms.json": write_transforms(images),
         "colmap/cameras.txt": cameras_txt,
@@ -69,12 +71,14 @@ def inspection_files(entries: list[ZipEntry], flight_id: str, drone: str) -> dic
     return files
 
 
-def stream_zip(entries: list[ZipEntry], flight_id: str, drone: str) -> Iterator[bytes]:
+def stream_zip(
+    entries: list[ZipEntry], flight_id: str, drone: str, poses_source: str = POSES_LIVE
+) -> Iterator[bytes]:
     """The zip's bytes, chunk by chunk. A missing image file is skipped (and logged by the
     caller's listing; the CSV row stays so the gap is visible)."""
     sink = _Sink()
     with zipfile.ZipFile(sink, "w", zipfile.ZIP_DEFLATED) as archive:  # type: ignore[call-overload]
-        for path, text in inspection_files(entries, flight_id, drone).items():
+        for path, text in inspection_files(entries, flight_id, drone, poses_source).items():
             archive.writestr(path, text)
             yield sink.take()
         for entry in entries:

@@ -4,8 +4,10 @@ trajectory replaced by it and its photos retagged; bad input fails cleanly and l
 
 from __future__ import annotations
 
+import io
 import shutil
 import time
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -102,6 +104,13 @@ def _finished(client: TestClient, flight_id: str) -> dict[str, Any]:
     return result
 
 
+def _zip_readme(client: TestClient, flight_id: str) -> str:
+    response = client.get(f"/api/flights/{flight_id}/inspection.zip")
+    assert response.status_code == 200
+    with zipfile.ZipFile(io.BytesIO(response.content)) as archive:
+        return archive.read("README.txt").decode()
+
+
 def _trajectory(client: TestClient, flight_id: str) -> tuple[np.ndarray, np.ndarray]:
     response = client.get(f"/api/flights/{flight_id}/trajectory.tum")
     assert response.status_code == 200
@@ -115,6 +124,7 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     exposure_ns = int(sim_data.ro.stamps_ns[0]) + round(EXPOSURE_AFTER_S * 1e9) + 3_000_000
     before = _upload(client, flight_id, exposure_ns)
     assert client.get(f"/api/flights/{flight_id}/reprocess").json()["state"] == "none"
+    assert "Poses: as the drone streamed them" in _zip_readme(client, flight_id)
     assert client.get("/api/flights").json()[0]["refine"] == "none"
 
     started = client.post(f"/api/flights/{flight_id}/reprocess")
@@ -145,6 +155,7 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     moved = np.linalg.norm(np.subtract(image["tag"]["position"], before["tag"]["position"]))
     assert moved > 0.01  # RO was centimetres off after 5 s
     assert image["retags"][-1]["cause"] == RETAG_REPROCESSED
+    assert "Poses: refined after the flight" in _zip_readme(client, flight_id)
 
 
 def test_a_recording_flight_is_not_reprocessed(

@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 STOP_WAIT_S = 10.0
 """An operator stop waits this long at most for the writer to finish the file."""
+REPROCESS_MARGIN_NS = 5_000_000_000
+"""A reprocessing goes on this long past the flight's last recorded pose."""
 
 
 class FlightLibrary:
@@ -223,7 +225,12 @@ class FlightLibrary:
         info = self.info(flight_id)
         if self._recorder is not None and self._recorder.is_open(flight_id):
             raise FlightBusy(f"flight {flight_id} is recording; stop it or land first")
-        return self.reprocessing.start(info, after)
+        try:  # the agent's log may run on long after the flight: process up to its end
+            stamps, _ = self.trajectory(flight_id)
+        except FlightError:
+            stamps = np.empty(0, dtype=np.int64)
+        until_ns = int(stamps[-1]) + REPROCESS_MARGIN_NS if stamps.size else None
+        return self.reprocessing.start(info, after, until_ns)
 
     def reprocess_status(self, flight_id: str) -> dict[str, Any]:
         self.path_of(flight_id)

@@ -106,26 +106,33 @@ class Reprocessor:
             status = self._status.get(flight_id)
         return status is not None and status.state in ("pulling", "processing")
 
-    def start(self, flight: FlightInfo, after: AfterReprocess | None = None) -> dict[str, Any]:
-        """Start in the background; :class:`FlightBusy` if this flight's job is running."""
+    def start(
+        self, flight: FlightInfo, after: AfterReprocess | None = None, until_ns: int | None = None
+    ) -> dict[str, Any]:
+        """Start in the background (the log processed up to ``until_ns``, if given);
+        :class:`FlightBusy` if this flight's job is running."""
         with self._lock:
             current = self._status.get(flight.id)
             if current is not None and current.state in ("pulling", "processing"):
                 raise FlightBusy(f"flight {flight.id} is already being reprocessed")
             self._status[flight.id] = status = ReprocessStatus("processing")
         threading.Thread(
-            target=self._run, args=(flight, status, after), name="reprocess", daemon=True
+            target=self._run, args=(flight, status, after, until_ns), name="reprocess", daemon=True
         ).start()
         return asdict(status)
 
     def _run(
-        self, flight: FlightInfo, status: ReprocessStatus, after: AfterReprocess | None
+        self,
+        flight: FlightInfo,
+        status: ReprocessStatus,
+        after: AfterReprocess | None,
+        until_ns: int | None,
     ) -> None:
         started = time.monotonic()
         try:
             raw = self._onboard_log(flight, status)
             status.state, status.progress = "processing", 0.0
-            summary = self._process(flight.id, raw, status)
+            summary = self._process(flight.id, raw, status, until_ns)
             status.poses, status.sweeps = int(summary["poses"]), int(summary["sweeps"])
             status.knots_smoothed = int(summary["knots_smoothed"])
             status.warning = summary.get("warning")
@@ -162,10 +169,14 @@ class Reprocessor:
             with self._lock:
                 self._pulls.pop(flight.id, None)
 
-    def _process(self, flight_id: str, raw: Path, status: ReprocessStatus) -> dict[str, Any]:
+    def _process(
+        self, flight_id: str, raw: Path, status: ReprocessStatus, until_ns: int | None = None
+    ) -> dict[str, Any]:
         """Run :mod:`server.flights.reprocess_child` over ``raw``; its summary."""
         part = self._catalog.side_path(flight_id, PROCESSED_PART_SUFFIX)
         command = [sys.executable, "-m", CHILD_MODULE, str(raw), str(part)]
+        if until_ns is not None:
+            command.append(str(until_ns))
         summary: dict[str, Any] | None = None
         error: str | None = None
         with subprocess.Popen(

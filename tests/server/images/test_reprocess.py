@@ -25,6 +25,7 @@ from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import process_log
 from agent.sim.runner import write_sim_log
 from server.flights import reprocess
+from server.flights.library import REPROCESS_MARGIN_NS
 from server.images.store import RETAG_REPROCESSED
 from shared import camera, msgs, tagging
 from shared.conversions import odometry_msg
@@ -73,9 +74,13 @@ def agent_logs(tmp_path: Path, sim_log: Path, drone: zenoh.Session) -> Iterator[
         queryable.undeclare()
 
 
-def _fly_ro(client: TestClient, drone: zenoh.Session, data: RawLogData) -> str:
-    """A flight whose live /tam/pose is the log's RO; landed; its id."""
-    stamps, T = data.ro.stamps_ns[::RO_DECIMATION], data.ro.T[::RO_DECIMATION]
+def _fly_ro(
+    client: TestClient, drone: zenoh.Session, data: RawLogData, first_s: float = LOG_S
+) -> str:
+    """A flight whose live /tam/pose is the log's RO (its first ``first_s``); landed; its id."""
+    early = data.ro.stamps_ns <= data.ro.stamps_ns[0] + round(first_s * 1e9)
+    stamps = data.ro.stamps_ns[early][::RO_DECIMATION]
+    T = data.ro.T[early][::RO_DECIMATION]
     for stamp, pose in zip(stamps, T, strict=True):
         put(drone, TOPIC_TAM_POSE, msgs.encode(odometry_msg(int(stamp), pose)))
     images = client.app.state.images  # type: ignore[attr-defined]
@@ -234,3 +239,19 @@ def test_a_server_shutdown_stops_the_child_and_leaves_no_part(
     assert status["state"] == "error" and "shut down" in status["error"]
     assert not (folder / f"{flight_id}.processed.tum.part").exists()
     assert not (folder / f"{flight_id}.processed.tum").exists()
+
+
+def test_only_the_log_up_to_the_flights_end_is_processed(
+    client: TestClient, drone: zenoh.Session, agent_logs: Path, sim_data: RawLogData
+) -> None:
+    """An agent's onboard log runs on after the flight (the next one, the demo's loop): the
+    reprocessing stops REPROCESS_MARGIN past the flight's last pose."""
+    flight_id = _fly_ro(client, drone, sim_data, first_s=2.0)
+    assert client.post(f"/api/flights/{flight_id}/reprocess").status_code == 202
+    status = _finished(client, flight_id)
+    assert status["state"] == "done", status
+    folder = Path(client.app.state.flights.folder)  # type: ignore[attr-defined]
+    stamps, _ = parse_tum((folder / f"{flight_id}.processed.tum").read_text())
+    flight_end = int(sim_data.ro.stamps_ns[0]) + 2 * 10**9
+    assert stamps[-1] <= flight_end + REPROCESS_MARGIN_NS
+    assert status["poses"] == len(stamps) < len(sim_data.ro)

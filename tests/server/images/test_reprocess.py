@@ -255,3 +255,18 @@ def test_only_the_log_up_to_the_flights_end_is_processed(
     flight_end = int(sim_data.ro.stamps_ns[0]) + 2 * 10**9
     assert stamps[-1] <= flight_end + REPROCESS_MARGIN_NS
     assert status["poses"] == len(stamps) < len(sim_data.ro)
+
+
+def test_a_truncated_onboard_log_is_refined_as_far_as_it_reads(
+    client: TestClient, drone: zenoh.Session, sim_log: Path, sim_data: RawLogData
+) -> None:
+    """A log cut mid-chunk (the drone's battery, a pull of a log still being written): what is
+    readable is processed and the status says what was lost."""
+    flight_id = _fly_ro(client, drone, sim_data)
+    folder = Path(client.app.state.flights.folder)  # type: ignore[attr-defined]
+    data = sim_log.read_bytes()
+    (folder / f"{flight_id}.onboard.mcap").write_bytes(data[: int(len(data) * 0.8)])
+    assert client.post(f"/api/flights/{flight_id}/reprocess").status_code == 202
+    status = _finished(client, flight_id)
+    assert status["state"] == "done", status
+    assert status["warning"] and 0 < status["poses"] < len(sim_data.ro)

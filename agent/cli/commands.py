@@ -128,6 +128,14 @@ def _server_extensions() -> list[Any]:
     return list(default_extensions())
 
 
+def _record_dir(args: argparse.Namespace) -> Path:
+    """``--record-dir``, else the documented default (the onboard log is what a ground station
+    pulls and refines after landing)."""
+    from agent.live.recorder import DEFAULT_RECORD_DIR
+
+    return Path(args.record_dir) if args.record_dir else DEFAULT_RECORD_DIR
+
+
 def agent(args: argparse.Namespace) -> int:
     if not args.sim:
         return _agent_on_drivers(args)
@@ -138,7 +146,7 @@ def agent(args: argparse.Namespace) -> int:
         seed=args.seed,
         drone_id=args.drone_id,
         zenoh_connect=args.zenoh_connect,
-        record_dir=Path(args.record_dir) if args.record_dir else None,
+        record_dir=_record_dir(args),
         calibration_file=_calibration_file(args),
         camera=args.camera,
     )
@@ -233,7 +241,7 @@ def _agent_on_drivers(args: argparse.Namespace) -> int:
         source,
         args.drone_id,
         args.zenoh_connect,
-        Path(args.record_dir) if args.record_dir else None,
+        _record_dir(args),
         calibration_file=_calibration_file(args),
         camera=args.camera,
     )

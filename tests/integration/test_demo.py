@@ -1,4 +1,5 @@
-"""``tam demo`` as the README runs it: one URL line, a flying drone, a clean Ctrl-C."""
+"""``tam demo`` as the README runs it: one URL line, a flying drone, a clean Ctrl-C, and the
+drone's onboard raw log in the default folder."""
 
 from __future__ import annotations
 
@@ -50,6 +51,9 @@ def test_demo_prints_one_url_and_flies_within_seconds(tmp_path: Path) -> None:
     assert proc.returncode == 0, err
     assert "http" not in out  # exactly one URL line, printed before
     assert "Traceback" not in err
+    # the drone records its onboard raw log where the README says (what Refine pulls)
+    onboard = list((tmp_path / ".local" / "share" / "tam" / "agent").glob("d1-*.mcap"))
+    assert len(onboard) == 1 and onboard[0].stat().st_size > 0
 
 
 def _path_env() -> dict[str, str]:

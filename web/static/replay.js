@@ -140,7 +140,7 @@ function showReprocess(id, s) {
   } else if (s.state === "error") text = `refine failed: ${s.error}`;
   else if (s.state === "refused") text = s.error;
   setText(label, text);
-  label.title = s.warning ? `onboard log damaged: ${s.warning}` : "";
+  label.title = s.warning ? `onboard log read in part (still being written, or cut): ${s.warning}` : "";
   label.classList.toggle("error", s.state === "error" || s.state === "refused");
   const refine = tr.querySelector(".flight-reprocess");
   refine.disabled = running || tr.dataset.state === "recording";

@@ -100,8 +100,8 @@ def _features(sweep: Sweep, config: TamConfig) -> _Features:
 
 
 def _xi_from_matrix(D: FloatArray, pivot: FloatArray) -> FloatArray:
-    R = D[:3, :3]
-    return np.concatenate([Rotation.from_matrix(R).as_rotvec(), D[:3, 3] - pivot + R @ pivot])
+    """ξ ``(6,)`` of the rigid move ``D`` about ``pivot``."""
+    return _xi_from_matrices(D[None], pivot[None])[0]
 
 
 def _xi_from_matrices(D: FloatArray, pivots: FloatArray) -> FloatArray:

@@ -45,7 +45,7 @@ class FlightLibrary:
     ) -> None:
         self.catalog = Catalog(folder)
         self.pulls = OnboardPuller(self.catalog, zenoh_session or (lambda: None))
-        self.reprocessing = Reprocessor(self.catalog, self.pulls)
+        self.reprocessing = Reprocessor(self.catalog, self.pulls, self._reprocess_until_ns)
         self._server_version = server_version
         self._min_free_bytes = min_free_bytes
         self._query_metadata = query_metadata
@@ -225,12 +225,16 @@ class FlightLibrary:
         info = self.info(flight_id)
         if self._recorder is not None and self._recorder.is_open(flight_id):
             raise FlightBusy(f"flight {flight_id} is recording; stop it or land first")
-        try:  # the agent's log may run on long after the flight: process up to its end
+        return self.reprocessing.start(info, after)
+
+    def _reprocess_until_ns(self, flight_id: str) -> int | None:
+        """Where a reprocessing stops (the job's thread): the agent's log may run on long after
+        the flight, so a margin past its last recorded pose."""
+        try:
             stamps, _ = self.trajectory(flight_id)
         except FlightError:
-            stamps = np.empty(0, dtype=np.int64)
-        until_ns = int(stamps[-1]) + REPROCESS_MARGIN_NS if stamps.size else None
-        return self.reprocessing.start(info, after, until_ns)
+            return None
+        return int(stamps[-1]) + REPROCESS_MARGIN_NS if stamps.size else None
 
     def reprocess_status(self, flight_id: str) -> dict[str, Any]:
         self.path_of(flight_id)

@@ -68,9 +68,17 @@ class Reprocessor:
     """Runs at most one reprocessing per flight, each on its own thread (the pipeline itself
     in a child process)."""
 
-    def __init__(self, catalog: Catalog, puller: OnboardPuller) -> None:
+    def __init__(
+        self,
+        catalog: Catalog,
+        puller: OnboardPuller,
+        until_ns: Callable[[str], int | None] = lambda _: None,
+    ) -> None:
         self._catalog = catalog
         self._puller = puller
+        # where a flight's processing may stop (None: the log's end); called on the job's
+        # thread, not the request's, as it may read the whole flight log
+        self._until_ns = until_ns
         self._lock = threading.Lock()
         self._status: dict[str, ReprocessStatus] = {}
         self._pulls: dict[str, PullStatus] = {}
@@ -106,33 +114,26 @@ class Reprocessor:
             status = self._status.get(flight_id)
         return status is not None and status.state in ("pulling", "processing")
 
-    def start(
-        self, flight: FlightInfo, after: AfterReprocess | None = None, until_ns: int | None = None
-    ) -> dict[str, Any]:
-        """Start in the background (the log processed up to ``until_ns``, if given);
-        :class:`FlightBusy` if this flight's job is running."""
+    def start(self, flight: FlightInfo, after: AfterReprocess | None = None) -> dict[str, Any]:
+        """Start in the background; :class:`FlightBusy` if this flight's job is running."""
         with self._lock:
             current = self._status.get(flight.id)
             if current is not None and current.state in ("pulling", "processing"):
                 raise FlightBusy(f"flight {flight.id} is already being reprocessed")
             self._status[flight.id] = status = ReprocessStatus("processing")
         threading.Thread(
-            target=self._run, args=(flight, status, after, until_ns), name="reprocess", daemon=True
+            target=self._run, args=(flight, status, after), name="reprocess", daemon=True
         ).start()
         return asdict(status)
 
     def _run(
-        self,
-        flight: FlightInfo,
-        status: ReprocessStatus,
-        after: AfterReprocess | None,
-        until_ns: int | None,
+        self, flight: FlightInfo, status: ReprocessStatus, after: AfterReprocess | None
     ) -> None:
         started = time.monotonic()
         try:
             raw = self._onboard_log(flight, status)
             status.state, status.progress = "processing", 0.0
-            summary = self._process(flight.id, raw, status, until_ns)
+            summary = self._process(flight.id, raw, status, self._until_ns(flight.id))
             status.poses, status.sweeps = int(summary["poses"]), int(summary["sweeps"])
             status.knots_smoothed = int(summary["knots_smoothed"])
             status.warning = summary.get("warning")

@@ -160,16 +160,37 @@ class FlightLibrary:
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
         """The reprocessed poses within the recorded span (the onboard log may cover more than
         this flight); None if there are none (an unreadable file is logged and ignored)."""
+        if recorded_ns.size == 0:
+            return None
+        processed = self.reprocessed_poses(flight_id)
+        if processed is None:
+            return None
+        stamps, T = processed
+        inside = (stamps >= recorded_ns[0]) & (stamps <= recorded_ns[-1])
+        return (stamps[inside], T[inside]) if inside.any() else None
+
+    def reprocessed_version(self, flight_id: str) -> tuple[int, int] | None:
+        """``(size, mtime_ns)`` of the flight's reprocessed trajectory, None if it has none: a
+        key that changes when a refine replaces it."""
+        try:
+            stat = self.catalog.side_path(flight_id, PROCESSED_SUFFIX).stat()
+        except OSError:
+            return None
+        return stat.st_size, stat.st_mtime_ns
+
+    def reprocessed_poses(
+        self, flight_id: str
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+        """``(stamps_ns, T_odom_base)`` of the flight's refine (all of the onboard log it
+        covered), None if it was not refined (an unreadable file is logged and ignored)."""
         path = self.catalog.side_path(flight_id, PROCESSED_SUFFIX)
-        if not path.is_file() or recorded_ns.size == 0:
+        if not path.is_file():
             return None
         try:
-            stamps, T = parse_tum(path.read_text(), source=str(path))
+            return parse_tum(path.read_text(), source=str(path))
         except (OSError, TumFormatError) as exc:
             log.warning("ignoring the reprocessed trajectory of %s: %s", flight_id, exc)
             return None
-        inside = (stamps >= recorded_ns[0]) & (stamps <= recorded_ns[-1])
-        return (stamps[inside], T[inside]) if inside.any() else None
 
     def start_recording(self, drone_id: str) -> str:
         """Operator start; raises :class:`RecordingRefused` below the free-space floor."""

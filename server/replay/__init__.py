@@ -46,7 +46,8 @@ __all__ = [
 
 def replay_extension(app: FastAPI) -> None:
     """Attach replay to ``app`` (an extension for ``create_app``); ``app.state.replay``."""
-    manager = ReplayManager(lambda flight_id: flight_path(app, flight_id))
+    library = getattr(app.state, "flights", None)  # refined flights replay with refined poses
+    manager = ReplayManager(lambda flight_id: flight_path(app, flight_id), refined=library)
     app.state.replay = manager
     app.include_router(router)
     viewer = [a for a in typing.get_args(ViewerDep) if isinstance(a, Depends)]

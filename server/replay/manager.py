@@ -1,7 +1,8 @@
 """Replay sessions of a server: open, find, close, tick, and reap the idle ones.
 
 A session's timeline is shared with other sessions of the same flight file (opening a 30-min
-flight reads the whole log once); its 3D scene is its own viser server.
+flight reads the whole log once) and the same refined trajectory (a new refine opens a new one);
+its 3D scene is its own viser server.
 """
 
 from __future__ import annotations
@@ -13,6 +14,10 @@ import secrets
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
 
 from server.replay.errors import ReplayError, SessionNotFound
 from server.replay.session import ReplaySession
@@ -34,6 +39,16 @@ SceneDecorator = Callable[[str, DroneScene], None]
 """``decorate(flight_id, scene)``: adds to a new replay scene (see ``add_scene_decorator``)."""
 
 
+class RefinedPoses(Protocol):
+    """Where a flight's refined trajectory comes from (the flight library)."""
+
+    def reprocessed_version(self, flight_id: str) -> tuple[int, int] | None: ...
+
+    def reprocessed_poses(
+        self, flight_id: str
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None: ...
+
+
 class TooManySessions(ReplayError):
     """:data:`MAX_SESSIONS` replays are already open."""
 
@@ -46,13 +61,15 @@ class ReplayManager:
         resolve: Callable[[str], Path],
         max_sessions: int = MAX_SESSIONS,
         idle_timeout_s: float = IDLE_TIMEOUT_S,
+        refined: RefinedPoses | None = None,
     ) -> None:
         self._resolve = resolve
+        self._refined = refined
         self._max_sessions = max_sessions
         self._idle_timeout_s = idle_timeout_s
         self._sessions: dict[str, ReplaySession] = {}
         self._tasks: dict[str, asyncio.Task[None]] = {}
-        self._timelines: dict[tuple[Path, int, int], FlightTimeline] = {}
+        self._timelines: dict[tuple[Path, int, int, object], FlightTimeline] = {}
         self._reaper: asyncio.Task[None] | None = None
         self._decorators: list[SceneDecorator] = []
 
@@ -71,7 +88,7 @@ class ReplayManager:
         path = self._resolve(flight_id)
         if len(self._sessions) >= self._max_sessions:
             raise TooManySessions(f"{self._max_sessions} replays already open; close one")
-        timeline = await self._timeline(path)
+        timeline = await self._timeline(flight_id, path)
         scene = await asyncio.to_thread(DroneScene)
         for decorate in self._decorators:
             try:
@@ -90,16 +107,22 @@ class ReplayManager:
         log.info("replay %s of flight %s opened", session_id, flight_id)
         return session
 
-    async def _timeline(self, path: Path) -> FlightTimeline:
-        """The open timeline of this file (same path, size and mtime), or a new one."""
+    async def _timeline(self, flight_id: str, path: Path) -> FlightTimeline:
+        """The open timeline of this file (same path, size and mtime) and refined trajectory,
+        or a new one."""
         try:
             stat = path.stat()
         except OSError as exc:
             raise ReplayError(f"flight log {path.name} cannot be read: {exc.strerror}") from None
-        key = (path, stat.st_size, stat.st_mtime_ns)
+        refined = self._refined
+        version = None if refined is None else refined.reprocessed_version(flight_id)
+        key = (path, stat.st_size, stat.st_mtime_ns, version)
         timeline = self._timelines.get(key)
         if timeline is None:
-            timeline = await asyncio.to_thread(FlightTimeline, path)
+            poses = (
+                None if version is None or refined is None else refined.reprocessed_poses(flight_id)
+            )
+            timeline = await asyncio.to_thread(FlightTimeline, path, None, poses)
             self._timelines[key] = timeline
         return timeline
 

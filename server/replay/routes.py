@@ -42,6 +42,7 @@ def session_json(session: ReplaySession) -> dict[str, Any]:
     del body["type"]
     body["viser_url"] = f"{VISER_REPLAY_PREFIX}/{session.id}/"
     body["ws_url"] = f"/ws/replay/{session.id}"
+    body["poses"] = "refined" if session.timeline.refined_poses else "streamed"
     return body
 
 

@@ -8,6 +8,11 @@ Opening reads the log once (in file order, then sorted by log time): ``/tam/pose
 status and sweep in force at a seek, the messages of a playback window) go through the MCAP
 summary's chunk indexes, so they decompress only the chunks that overlap the asked time. Times
 are log times (the server's receive time, epoch ns): the clock the flight was recorded on.
+
+A refined flight (*Refine*, :mod:`server.flights.reprocess`) replays with its refined poses: the
+``/tam/pose`` messages keep their times, and where the refined trajectory covers their stamps
+they carry its pose instead (the trail, the seek and playback alike), so the replay agrees with
+the photos' tags and the export.
 """
 
 from __future__ import annotations
@@ -31,8 +36,9 @@ from server.replay.maptimeline import MapTimeline
 from server.replay.poses import odometry_poses
 from server.viz.cloud import VoxelMap
 from server.viz.trace import kept_indices
-from shared import msgs
+from shared import msgs, se3
 from shared.pointcloud import PointCloudFormatError, pointcloud2_xyz
+from shared.timeutil import join_stamp_ns
 from shared.topics import (
     TOPIC_FC_ODOMETRY,
     TOPIC_TAM_POSE,
@@ -70,6 +76,33 @@ class PoseTrack:
     def __len__(self) -> int:
         return len(self.log_ns)
 
+    def refined(
+        self, stamps_ns: npt.NDArray[np.int64], T_odom_base: npt.NDArray[np.float64]
+    ) -> PoseTrack:
+        """The same messages with the poses of a refined trajectory (strictly increasing
+        ``stamps_ns``) wherever it covers their stamps, interpolated in SE(3)."""
+        if len(stamps_ns) == 0 or len(self) == 0:
+            return self
+        inside = (self.stamp_ns >= stamps_ns[0]) & (self.stamp_ns <= stamps_ns[-1])
+        if not inside.any():
+            return self
+        t_xyz, q_xyzw = se3.to_translation_quaternion(
+            se3.interpolate_at(stamps_ns, T_odom_base, self.stamp_ns[inside])
+        )
+        position, quaternion = self.position_odom.copy(), self.q_xyzw.copy()
+        position[inside], quaternion[inside] = t_xyz, q_xyzw
+        return PoseTrack(self.log_ns, self.stamp_ns, position, quaternion, kept_indices(position))
+
+    def index_of(self, log_ns: int, stamp_ns: int) -> int:
+        """Index of the message logged at ``log_ns`` with header stamp ``stamp_ns`` (−1 if
+        none)."""
+        i = int(np.searchsorted(self.log_ns, log_ns, side="left"))
+        while i < len(self) and self.log_ns[i] == log_ns:
+            if self.stamp_ns[i] == stamp_ns:
+                return i
+            i += 1
+        return -1
+
     def index_at(self, t_ns: int) -> int:
         """Index of the latest message with log time ≤ ``t_ns`` (−1 if none)."""
         return int(np.searchsorted(self.log_ns, t_ns, side="right")) - 1
@@ -95,7 +128,13 @@ class TimelineState:
 class FlightTimeline:
     """One flight log, opened for replay (see the module docstring). Thread-safe reads."""
 
-    def __init__(self, path: Path, drone_id: str | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        drone_id: str | None = None,
+        refined: tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None = None,
+    ) -> None:
+        """``refined``: the flight's refined trajectory ``(stamps_ns, T_odom_base)``, if any."""
         self.path = Path(path)
         try:
             reader = RawLogReader(self.path)
@@ -113,6 +152,14 @@ class FlightTimeline:
             raise ReplayError(f"flight log {self.path.name} cannot be replayed: {exc}") from None
         if len(self.pose) == 0:
             raise ReplayError(f"flight log {self.path.name} has no {TOPIC_TAM_POSE} message")
+        self.refined_poses = 0
+        if refined is not None and len(refined[0]):
+            self.pose = self.pose.refined(*refined)
+            stamps = self.pose.stamp_ns
+            self.refined_poses = int(
+                np.count_nonzero((stamps >= refined[0][0]) & (stamps <= refined[0][-1]))
+            )
+        """How many ``/tam/pose`` messages replay with a refined pose (0: as streamed)."""
         self.status_log_ns = np.sort(np.asarray(log_ns[TOPIC_TAM_STATUS], np.int64))
         self.sweep_log_ns = np.sort(np.asarray(log_ns[TOPIC_TAM_SWEEP], np.int64))
         self.start_ns = int(reader.start_ns or self.pose.log_ns[0])
@@ -240,9 +287,25 @@ class FlightTimeline:
             ]
         for topic, log_ns, type_name, data in found:
             try:
-                yield topic, log_ns, msgs.decode(type_name, data)
+                msg = msgs.decode(type_name, data)
             except msgs.MessageError as exc:
                 log.warning("%s: %s at %d ns skipped: %s", self.path.name, topic, log_ns, exc)
+                continue
+            if topic == TOPIC_TAM_POSE and self.refined_poses:
+                self._refine_pose(msg, log_ns)
+            yield topic, log_ns, msg
+
+    def _refine_pose(self, msg: msgs.Odometry, log_ns: int) -> None:
+        """Give a ``/tam/pose`` message its pose in :attr:`pose` (the refined one, if any)."""
+        i = self.pose.index_of(
+            log_ns, join_stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        )
+        if i < 0:
+            return
+        pose = msg.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = map(float, self.pose.position_odom[i])
+        q = pose.orientation
+        q.x, q.y, q.z, q.w = map(float, self.pose.q_xyzw[i])
 
     def step_time(self, t_ns: int, topic: str, direction: int) -> int:
         """Log time of the next (``direction`` > 0) or previous message of ``topic`` from

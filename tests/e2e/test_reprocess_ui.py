@@ -1,7 +1,7 @@
 """Refine a flight from the browser: a real simulated agent flies, the operator stops the
 recording, clicks *Refine* on the flight's row and watches the onboard log being pulled and
 reprocessed until the row says it is refined; the flight's trajectory is then the reprocessed
-one (RO's 100 Hz instead of the streamed 50 Hz).
+one (RO's 100 Hz instead of the streamed 50 Hz), and its replay says it shows the refined poses.
 
 Needs Debian's chromium at /usr/bin/chromium and the ``playwright`` package (as test_ui.py).
 """
@@ -20,6 +20,8 @@ from playwright.sync_api import Page, expect
 
 from server.flights import flights_extension
 from server.images import images_extension
+from server.replay import replay_extension
+from server.viz import viz_extension
 from shared.tum import parse_tum
 from tests.e2e.conftest import (
     OPERATOR_PASSWORD,
@@ -38,7 +40,9 @@ REFINED_TIMEOUT_MS = 120_000
 @pytest.fixture
 def station(tmp_path: Path) -> Iterator[LiveServer]:
     settings = login_settings(tmp_path / "data", min_free_mb=0)
-    with serving(settings, [flights_extension, images_extension]) as live:
+    with serving(
+        settings, [viz_extension, flights_extension, images_extension, replay_extension]
+    ) as live:
         yield live
 
 
@@ -97,6 +101,9 @@ def test_refine_a_flight_from_its_row(
     rate_before = 1e9 / np.median(np.diff(before))
     rate_after = 1e9 / np.median(np.diff(after))
     assert rate_before < 60 and rate_after > 90  # the streamed 50 Hz → RO's 100 Hz
+
+    row.locator(".flight-replay").click()  # and its replay shows the refined poses
+    expect(page.locator("#replay-flight")).to_contain_text("refined poses", timeout=20_000)
 
 
 def test_a_viewer_is_told_to_log_in(page: Page, station: LiveServer) -> None:

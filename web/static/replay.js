@@ -306,7 +306,11 @@ async function startReplay(flightId) {
   };
   replay.ws = openSocket(session);
   el("viser").src = session.viser_url;
-  el("replay-flight").textContent = `${session.flight} (${session.drone})`;
+  const refined = session.poses === "refined" ? " · refined poses" : "";
+  el("replay-flight").textContent = `${session.flight} (${session.drone})${refined}`;
+  el("replay-flight").title = refined
+    ? "this flight was refined after landing: its trail and pose are the refined ones"
+    : "poses as streamed during the flight";
   el("replay-bar").classList.remove("hidden");
   window.TAM.setMode("replay");
   showClock();

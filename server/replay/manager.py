@@ -119,9 +119,9 @@ class ReplayManager:
         key = (path, stat.st_size, stat.st_mtime_ns, version)
         timeline = self._timelines.get(key)
         if timeline is None:
-            poses = (
-                None if version is None or refined is None else refined.reprocessed_poses(flight_id)
-            )
+            poses = None
+            if version is not None and refined is not None:  # parsing a long one takes a while
+                poses = await asyncio.to_thread(refined.reprocessed_poses, flight_id)
             timeline = await asyncio.to_thread(FlightTimeline, path, None, poses)
             self._timelines[key] = timeline
         return timeline

@@ -154,6 +154,17 @@ class LevelingConfig(_Section):
     floor_search_sweeps: int = Field(
         60, description="no floor under the first sweep (on the ground): look this many more"
     )
+    height_scans: int = Field(
+        8,
+        ge=0,
+        description="the floor's height (so the frame's z) from the sweep's first this many scans "
+        "(0.2 s), before the FC's barometer has walked; 0: from the whole sweep",
+    )
+    hindsight: bool = Field(
+        True,
+        description="tam process: after the pose graph, re-level the frame on the floor that "
+        "every sweep saw (the first sweep's floor alone leaves ~0.02° of tilt)",
+    )
 
 
 class TamConfig(_Section):

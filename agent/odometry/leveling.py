@@ -95,6 +95,25 @@ def fit_floor(
     return FloorPlane(normal, offset, config.floor_band_m)
 
 
+START_BAND_M = 0.05
+"""First-scan points this close to the fitted floor set its height."""
+START_MIN_POINTS = 30
+"""Fewer: the whole sweep's height is kept."""
+
+
+def floor_at_start(floor: FloorPlane, first_scans_odom: FloatArray) -> FloorPlane:
+    """``floor`` moved along its normal onto the points of the sweep's first scans: a sweep's
+    poses are RO's, whose height is a barometer that random-walks ~1 cm/√s, so a whole second
+    of floor puts the floor (and every later height) off by the walk's mean, ~0.6 cm; the first
+    0.2 s, by a third of that. Unchanged if those scans see too little of it."""
+    points = first_scans_odom[np.all(np.isfinite(first_scans_odom), axis=1)]
+    distance = points @ floor.normal + floor.offset_m
+    near = np.abs(distance) < START_BAND_M
+    if np.count_nonzero(near) < START_MIN_POINTS:
+        return floor
+    return FloorPlane(floor.normal, floor.offset_m - float(np.median(distance[near])), floor.band_m)
+
+
 def leveling_correction(
     normal_up: FloatArray, pivot_xyz: FloatArray, R_odom_base: FloatArray | None = None
 ) -> FloatArray:

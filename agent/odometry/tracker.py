@@ -22,8 +22,9 @@ from scipy.spatial.transform import Rotation
 from agent.lidar.sweeps import Sweep
 from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
+from agent.odometry.floor_hindsight import Releveling, floor_sample, relevel, whole_floor_normal
 from agent.odometry.gyro import GyroTrack
-from agent.odometry.leveling import FloorPlane, fit_floor, leveling_correction
+from agent.odometry.leveling import FloorPlane, fit_floor, floor_at_start, leveling_correction
 from agent.odometry.local_map import Keyframe, KeyframeMap, MultiPlaneTarget
 from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
 from agent.odometry.organized import OrganizedCloud
@@ -151,6 +152,10 @@ class LidarOdometry:
     """The sweeps so far and their corrections, until the first one is re-deskewed."""
     _graph: list[GraphFactor] = field(default_factory=list)
     """Every sweep's matches, for :meth:`smooth` (kept only with ``keep_all_corrections``)."""
+    _floor_samples: dict[int, FloatArray] = field(default_factory=dict)
+    """Each sweep's floor points, for :meth:`smooth`'s re-leveling (kept with the graph)."""
+    releveling: Releveling | None = None
+    """What :meth:`smooth` re-leveled the frame by (None: it did not)."""
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
@@ -268,6 +273,7 @@ class LidarOdometry:
         """Back to the state before the first sweep (RO kept)."""
         self.corrections.clear()
         self._graph.clear()
+        self._floor_samples.clear()
         self._previous = None
         self._C_initial = None
         self._floor = None
@@ -364,6 +370,8 @@ class LidarOdometry:
         searching = 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps
         if self._floor is None and (searching or xi_forced is not None):
             self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
+        if self._keeps_graph and self._floor is not None and cfg.leveling.hindsight:
+            self._floor_samples[node] = floor_sample(grid_odom, self._floor)
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom), node)
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
             self._map.insert(self._previous)
@@ -449,9 +457,33 @@ class LidarOdometry:
             SweepCorrection(c.t0_ns, c.t1_ns, C_start[k], xi_new[k], c.pivot)
             for k, c in enumerate(self.corrections)
         ]
-        self.corrections = deque(smoothed)
+        self.corrections = deque(self._releveled(smoothed, _moves(delta, pivots)))
         moved = np.linalg.norm(delta[:, 3:], axis=1) > 1e-3
         return int(np.count_nonzero(moved))
+
+    def _releveled(
+        self, corrections: list[SweepCorrection], knot_moves: FloatArray
+    ) -> list[SweepCorrection]:
+        """``corrections`` re-leveled on the whole flight's floor (:mod:`floor_hindsight`), the
+        floor points moved with their knots; as they were if the floor does not allow it."""
+        if not self.config.leveling.hindsight or not self._floor_samples:
+            return corrections
+        samples = [
+            pts @ knot_moves[k, :3, :3].T + knot_moves[k, :3, 3]
+            for k, pts in self._floor_samples.items()
+            if k < len(knot_moves)
+        ]
+        normal = whole_floor_normal(samples)
+        if normal is None:
+            return corrections
+        first = corrections[0]
+        anchor = (first.C_start @ self.ro.at(first.t0_ns)[0])[:3, 3]
+        out = relevel(corrections, normal, anchor)
+        if out is None:
+            return corrections
+        corrections, self.releveling = out
+        logger.info("re-leveled on the flight's floor by %.4f°", self.releveling.tilt_deg)
+        return corrections
 
     def _initial_correction(self, sweep: Sweep) -> FloatArray:
         """Level the frame on the floor under the first sweep and keep that floor as a target
@@ -467,6 +499,9 @@ class LidarOdometry:
         floor = fit_floor(points_odom, drone_xyz, cfg)
         if floor is None:
             return np.eye(4)
+        if cfg.height_scans:
+            first_scans = valid < cfg.height_scans * sweep.ranges_m.shape[1]
+            floor = floor_at_start(floor, points_odom[first_scans])
         C = (
             leveling_correction(floor.normal, drone_xyz, T_mid[:3, :3])
             if cfg.enabled
@@ -483,10 +518,11 @@ class LidarOdometry:
         re-leveling: the trajectory never jumps)."""
         if not self.config.leveling.floor_constraint:
             return None
+        cfg = self.config.leveling
         points = grid_odom.reshape(-1, 3)
-        floor = fit_floor(
-            points[np.all(np.isfinite(points), axis=1)], drone_xyz, self.config.leveling
-        )
+        floor = fit_floor(points[np.all(np.isfinite(points), axis=1)], drone_xyz, cfg)
+        if floor is not None and cfg.height_scans:
+            floor = floor_at_start(floor, grid_odom[: cfg.height_scans].reshape(-1, 3))
         if floor is not None and announce:
             logger.info("floor found after take-off: kept as a plane target")
         return floor

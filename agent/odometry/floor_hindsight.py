@@ -1,0 +1,105 @@
+"""Hindsight leveling: the whole flight's floor sets the frame's tilt (``tam process``, *Refine*).
+
+The frame is leveled on the floor under the first sweep (:mod:`agent.odometry.leveling`), and
+that one sweep's fit carries ~0.01–0.025° of tilt (range noise, the FC's attitude drift over the
+sweep's second), which every pose inherits: 0.35–0.9 cm of height error 20 m from the start.
+Every later sweep sees the floor too. After the pose graph has settled the knots, the floor points
+of all sweeps, moved with their knots, are fitted with one plane; if the floor is level (the
+assumption leveling already makes) its tilt in our frame is the frame's tilt, and rotating every
+correction about the start (the frame's anchor, whose position RO fixes) by the shortest arc
+that levels it removes it. The shortest arc has no vertical component: the heading is kept.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from agent.odometry.leveling import FloorPlane, leveling_correction
+from agent.odometry.motion_model import SweepCorrection
+
+FloatArray = npt.NDArray[np.float64]
+logger = logging.getLogger(__name__)
+
+SAMPLES_PER_SWEEP = 400
+"""Floor points kept per sweep (evenly through the sweep's grid)."""
+MIN_SWEEPS = 20
+"""Fewer sweeps seeing the floor: the first sweep's leveling is kept."""
+MIN_SPREAD_M = 3.0
+"""The floor points must spread at least this far (σ) along both horizontal axes: a floor seen
+around one spot fixes its tilt no better than the first sweep did."""
+MAX_RELEVEL_DEG = 0.5
+"""A larger tilt of the whole flight's floor is not a leveling error (a sloped floor, a bad
+fit): the frame is kept."""
+TRIM_SIGMAS = 3.0
+TRIM_ROUNDS = 3
+
+
+@dataclass(frozen=True, slots=True)
+class Releveling:
+    """The rotation applied to every correction, and by how much it tilted the frame."""
+
+    C: FloatArray
+    tilt_deg: float
+
+
+def floor_sample(grid_odom: FloatArray, floor: FloorPlane) -> FloatArray:
+    """Up to :data:`SAMPLES_PER_SWEEP` of a corrected sweep's points ``(scans, beams, 3)`` that
+    lie on the floor target's band, spread evenly over the sweep: ``(M, 3)``."""
+    points = grid_odom.reshape(-1, 3)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    on_floor = points[np.abs(points @ floor.normal + floor.offset_m) < floor.band_m]
+    stride = max(1, -(-len(on_floor) // SAMPLES_PER_SWEEP))
+    return on_floor[::stride]
+
+
+def whole_floor_normal(samples: Sequence[FloatArray]) -> FloatArray | None:
+    """Upward unit normal of one plane through every sweep's floor sample (trimmed least
+    squares), or None if too few sweeps saw the floor or it was seen around one spot only."""
+    seen = [s for s in samples if len(s)]
+    if len(seen) < MIN_SWEEPS:
+        return None
+    points = np.concatenate(seen)
+    if np.any(points[:, :2].std(axis=0) < MIN_SPREAD_M):
+        return None
+    keep = np.ones(len(points), dtype=bool)
+    normal = np.array([0.0, 0.0, 1.0])
+    for _ in range(TRIM_ROUNDS):
+        inliers = points[keep]
+        centroid = inliers.mean(axis=0)
+        _, _, vt = np.linalg.svd(inliers - centroid, full_matrices=False)
+        normal = vt[2] if vt[2, 2] > 0 else -vt[2]
+        distance = (points - centroid) @ normal
+        keep = np.abs(distance) < TRIM_SIGMAS * max(float(distance[keep].std()), 1e-6)
+    return normal
+
+
+def relevel(
+    corrections: Sequence[SweepCorrection], normal_up: FloatArray, anchor_xyz: FloatArray
+) -> tuple[list[SweepCorrection], Releveling] | None:
+    """The corrections with the frame rotated about ``anchor_xyz`` so that ``normal_up`` is
+    +z, or None if that tilt is implausible (:data:`MAX_RELEVEL_DEG`)."""
+    tilt_deg = float(np.degrees(np.arccos(np.clip(normal_up[2], -1.0, 1.0))))
+    if tilt_deg > MAX_RELEVEL_DEG:
+        logger.warning(
+            "the flight's floor is tilted %.2f° in the frame: not re-leveled (sloped floor?)",
+            tilt_deg,
+        )
+        return None
+    L = leveling_correction(normal_up, anchor_xyz)  # shortest arc: the heading is kept
+    R = L[:3, :3]
+    moved = [
+        SweepCorrection(
+            c.t0_ns,
+            c.t1_ns,
+            L @ c.C_start,
+            np.concatenate([R @ c.xi[:3], R @ c.xi[3:]]),  # L·D(s)·L⁻¹ is D'(s) about L·pivot
+            L[:3, :3] @ c.pivot + L[:3, 3],
+        )
+        for c in corrections
+    ]
+    return moved, Releveling(L, tilt_deg)

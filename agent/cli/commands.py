@@ -104,6 +104,11 @@ def process(args: argparse.Namespace) -> int:
         f"{result.ms_per_sweep:.1f} ms per sweep (median), "
         f"{result.real_time_factor:.1f}x real time; the pose graph moved "
         f"{result.knots_smoothed} knots by more than 1 mm"
+        + (
+            f"; re-leveled on the flight's floor by {result.releveled_deg:.4f}°"
+            if result.releveled_deg is not None
+            else ""
+        )
     )
     return 0
 

@@ -33,6 +33,8 @@ class ProcessResult:
     processing_s: float
     knots_smoothed: int = 0
     """Sweep knots the hindsight pose graph moved by more than a millimetre."""
+    releveled_deg: float | None = None
+    """The tilt hindsight leveling took out of the frame (None: not re-leveled)."""
 
     @property
     def ms_per_sweep(self) -> float:
@@ -90,4 +92,5 @@ def process_log(
     knots_smoothed = odometry.smooth()
     trajectory = PoseSeries(data.ro.stamps_ns, odometry.corrected_poses(data.ro.stamps_ns))
     elapsed = time.perf_counter() - started
-    return ProcessResult(trajectory, results, data.duration_s, elapsed, knots_smoothed)
+    releveled = None if odometry.releveling is None else odometry.releveling.tilt_deg
+    return ProcessResult(trajectory, results, data.duration_s, elapsed, knots_smoothed, releveled)

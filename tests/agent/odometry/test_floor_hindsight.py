@@ -118,8 +118,9 @@ def orbit_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _frame_tilt_and_height(log: Path, config: TamConfig) -> tuple[float, float]:
-    """The trajectory's tilt (°) and mean height error (m) against the simulator's truth."""
+def _frame_tilt_and_height(log: Path, config: TamConfig) -> tuple[float, float, float | None]:
+    """The trajectory's tilt (°) and mean height error (m) against the simulator's truth, and
+    the re-leveling ``tam process`` reports."""
     result = process_log(load_raw_log(log), config)
     sim = HangarSimulator(SCENARIOS["orbit"], 10)
     stamps = result.trajectory.stamps_ns[::10]
@@ -127,15 +128,17 @@ def _frame_tilt_and_height(log: Path, config: TamConfig) -> tuple[float, float]:
     truth, _ = sim.trajectory.poses((stamps - sim.start_ns) / NS_PER_S)
     A = umeyama_rigid(est, truth)
     tilt_deg = float(np.degrees(np.arccos(np.clip(A[2, 2], -1.0, 1.0))))
-    return tilt_deg, float(np.mean(est[:, 2] - truth[:, 2]))
+    return tilt_deg, float(np.mean(est[:, 2] - truth[:, 2])), result.releveled_deg
 
 
 def test_tam_process_levels_on_the_flights_floor_and_anchors_its_height(orbit_log: Path) -> None:
     """Seed 10 is one whose first sweep leaves 0.02° of tilt and 1.7 cm of height (measured)."""
     off = TamConfig(leveling=LevelingConfig(hindsight=False, height_scans=0))
     on = TamConfig()
-    tilt_off, height_off = _frame_tilt_and_height(orbit_log, off)
-    tilt_on, height_on = _frame_tilt_and_height(orbit_log, on)
+    tilt_off, height_off, releveled_off = _frame_tilt_and_height(orbit_log, off)
+    tilt_on, height_on, releveled_on = _frame_tilt_and_height(orbit_log, on)
     assert tilt_off > 0.012  # what the first sweep's floor alone leaves (the test can fail)
     assert tilt_on < 0.5 * tilt_off
     assert abs(height_on) < 0.5 * abs(height_off)
+    assert releveled_off is None
+    assert releveled_on is not None and releveled_on == pytest.approx(tilt_off, abs=0.008)

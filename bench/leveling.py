@@ -1,7 +1,10 @@
-"""Benchmark: leveling on the floor (agent/odometry/leveling.py) off vs on, side by side.
+"""Benchmark: leveling on the floor (agent/odometry/leveling.py, floor_hindsight.py), side by side.
 
 The same 180 s simulated logs (orbit, close-pass, sprint × seeds) through ``tam process``'s
-pipeline with ``leveling.enabled`` + ``floor_constraint`` off and on. Reported per run: APE
+pipeline with leveling off (``leveling.enabled`` + ``floor_constraint`` off), on the first
+sweep's floor alone (``height_scans: 0``, ``hindsight: false``: up to session 6) and as it is
+by default (the floor's height from the first scans, and hindsight leveling on the whole
+flight's floor). Reported per run: APE
 (SE(3)-aligned RMSE), the error against the truth *without* any alignment (what an inspection
 photo's pose tag inherits), RPE (1 s) and ms per sweep; then medians per scenario.
 
@@ -24,13 +27,19 @@ from agent.offline.process import process_log
 from agent.sim.runner import write_sim_log
 
 SCENARIOS = ("orbit", "close-pass", "sprint")
+VARIANTS: dict[str, dict[str, object]] = {
+    "off": {"enabled": False, "floor_constraint": False},
+    "first sweep": {"height_scans": 0, "hindsight": False},
+    "default": {},
+}
+"""Leveling settings compared, by name."""
 
 
 @dataclass
 class Row:
     scenario: str
     seed: int
-    leveling: bool
+    leveling: str
     ape_se3_m: float
     raw_m: float
     rpe_m: float
@@ -38,10 +47,8 @@ class Row:
     ms_per_sweep: float
 
 
-def run(data: RawLogData, scenario: str, seed: int, leveling: bool) -> Row:
-    config = TamConfig.model_validate(
-        {"leveling": {"enabled": leveling, "floor_constraint": leveling}}
-    )
+def run(data: RawLogData, scenario: str, seed: int, leveling: str) -> Row:
+    config = TamConfig.model_validate({"leveling": VARIANTS[leveling]})
     result = process_log(data, config)
     gt, est = data.ground_truth, result.trajectory
     report = evaluate(gt.stamps_ns, gt.T, est.stamps_ns, est.T, 1.0)
@@ -68,17 +75,17 @@ def table(rows: list[Row]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r.scenario} | {r.seed} | {'on' if r.leveling else 'off'} | {r.ape_se3_m:.4f} | "
+            f"| {r.scenario} | {r.seed} | {r.leveling} | {r.ape_se3_m:.4f} | "
             f"{r.raw_m:.4f} | {r.rpe_m:.4f} | {r.rpe_deg:.4f} | {r.ms_per_sweep:.1f} |"
         )
     lines += ["", "Medians over seeds:", ""]
     lines += ["| scenario | leveling | APE SE(3) m | no alignment m |", "|---|---|---|---|"]
     for scenario in SCENARIOS:
-        for on in (False, True):
-            sel = [r for r in rows if r.scenario == scenario and r.leveling == on]
+        for variant in VARIANTS:
+            sel = [r for r in rows if r.scenario == scenario and r.leveling == variant]
             if sel:
                 lines.append(
-                    f"| {scenario} | {'on' if on else 'off'} | "
+                    f"| {scenario} | {variant} | "
                     f"{np.median([r.ape_se3_m for r in sel]):.4f} | "
                     f"{np.median([r.raw_m for r in sel]):.4f} |"
                 )
@@ -100,13 +107,14 @@ def main() -> None:
             if not path.exists():
                 write_sim_log(scenario, args.duration, seed, path)
             data = load_raw_log(path)
-            for leveling in (False, True):
-                rows.append(run(data, scenario, seed, leveling))
+            for variant in VARIANTS:
+                rows.append(run(data, scenario, seed, variant))
                 print(table(rows[-1:]).splitlines()[2], flush=True)
     text = table(rows)
     print(text)
     args.out.write_text(
-        f"# Leveling on the floor, off vs on ({args.duration:g} s logs)\n\n{text}\n"
+        f"# Leveling on the floor: off, first sweep only, default ({args.duration:g} s logs)"
+        f"\n\n{text}\n"
     )
 
 

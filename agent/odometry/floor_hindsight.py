@@ -49,12 +49,13 @@ class Releveling:
 
 def floor_sample(grid_odom: FloatArray, floor: FloorPlane) -> FloatArray:
     """Up to :data:`SAMPLES_PER_SWEEP` of a corrected sweep's points ``(scans, beams, 3)`` that
-    lie on the floor target's band, spread evenly over the sweep: ``(M, 3)``."""
+    lie on the floor target's band, spread evenly over the sweep: ``(M, 3)`` float32 (5 kB a
+    sweep, 17 MB for an hour's flight)."""
     points = grid_odom.reshape(-1, 3)
     points = points[np.all(np.isfinite(points), axis=1)]
     on_floor = points[np.abs(points @ floor.normal + floor.offset_m) < floor.band_m]
     stride = max(1, -(-len(on_floor) // SAMPLES_PER_SWEEP))
-    return on_floor[::stride]
+    return on_floor[::stride].astype(np.float32)
 
 
 def whole_floor_normal(samples: Sequence[FloatArray]) -> FloatArray | None:
@@ -63,7 +64,7 @@ def whole_floor_normal(samples: Sequence[FloatArray]) -> FloatArray | None:
     seen = [s for s in samples if len(s)]
     if len(seen) < MIN_SWEEPS:
         return None
-    points = np.concatenate(seen)
+    points = np.concatenate(seen).astype(np.float64)
     if np.any(points[:, :2].std(axis=0) < MIN_SPREAD_M):
         return None
     keep = np.ones(len(points), dtype=bool)
@@ -98,7 +99,7 @@ def relevel(
             c.t1_ns,
             L @ c.C_start,
             np.concatenate([R @ c.xi[:3], R @ c.xi[3:]]),  # L·D(s)·L⁻¹ is D'(s) about L·pivot
-            L[:3, :3] @ c.pivot + L[:3, 3],
+            R @ c.pivot + L[:3, 3],
         )
         for c in corrections
     ]

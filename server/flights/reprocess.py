@@ -60,6 +60,8 @@ class ReprocessStatus:
     poses: int = 0
     sweeps: int = 0
     knots_smoothed: int = 0
+    releveled_deg: float | None = None
+    """The tilt hindsight leveling took out of the frame (None: not re-leveled: a short flight)."""
     retagged: int = 0
     seconds: float = 0.0
 
@@ -136,6 +138,8 @@ class Reprocessor:
             summary = self._process(flight.id, raw, status, self._until_ns(flight.id))
             status.poses, status.sweeps = int(summary["poses"]), int(summary["sweeps"])
             status.knots_smoothed = int(summary["knots_smoothed"])
+            releveled = summary.get("releveled_deg")
+            status.releveled_deg = None if releveled is None else float(releveled)
             status.warning = summary.get("warning")
             status.retagged = after(flight.id) if after is not None else 0
         except (ReprocessError, PullError, OSError) as exc:

@@ -4,8 +4,9 @@ Runs ``tam process``'s pipeline (default configuration) over the raw log ``RAW``
 start (where the frame is anchored), up to ``UNTIL_NS`` if given (the flight's end: an agent's
 log may go on long after it) — and writes the trajectory to the TUM file ``OUT``. Talks to
 :mod:`server.flights.reprocess` on stdout, one line each: ``progress <0-1>`` while registering
-scans, then ``result <json>`` (poses, sweeps, knots_smoothed, warning) or ``error <message>``
-(exit status 1). Other output (log records) is passed through for the server's log.
+scans, then ``result <json>`` (poses, sweeps, knots_smoothed, releveled_deg, warning) or
+``error <message>`` (exit status 1). Other output (log records) is passed through for the
+server's log.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def run(raw: Path, out: Path, until_ns: int | None = None) -> dict[str, object]:
         "poses": len(result.trajectory),
         "sweeps": len(result.sweeps),
         "knots_smoothed": result.knots_smoothed,
+        "releveled_deg": result.releveled_deg,
         "warning": data.damage or None,
     }
 

@@ -159,7 +159,7 @@ async def reprocess(
 @router.get("/{flight_id}/reprocess")
 async def reprocess_status(flight_id: str, library: LibraryDep, _: ViewerDep) -> dict[str, Any]:
     """``{"state": "none"|"pulling"|"processing"|"done"|"error", "progress", "error",
-    "warning", "poses", "sweeps", "knots_smoothed", "retagged", "seconds"}``."""
+    "warning", "poses", "sweeps", "knots_smoothed", "releveled_deg", "retagged", "seconds"}``."""
     try:
         return library.reprocess_status(flight_id)
     except FlightNotFound as exc:

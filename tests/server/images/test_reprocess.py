@@ -140,6 +140,7 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     assert status["state"] == "done", status
     assert status["progress"] == 1.0 and status["retagged"] == 1 and status["error"] is None
     assert status["poses"] == len(sim_data.ro) and status["sweeps"] >= 5
+    assert status["releveled_deg"] is None  # 8 s: too few sweeps to re-level on the floor
     assert client.get(f"/api/flights/{flight_id}/onboard").json()["state"] == "done"
     listed = {f["id"]: f for f in client.get("/api/flights").json()}
     assert listed[flight_id]["refine"] == "done"  # the page needs no request per row

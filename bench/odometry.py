@@ -210,7 +210,17 @@ def main() -> None:
                         f"{r.ms_per_sweep:.1f} ms/sweep",
                         flush=True,
                     )
-        log_s, wall_s = (float("nan"), float("nan")) if args.no_e2e else _end_to_end(tmp)
+        e2e = (
+            "`tam process` end to end: `python bench/end_to_end.py` "
+            "(`bench/results/end_to_end.md`), one pinned core against both."
+        )
+        if not args.no_e2e:
+            log_s, wall_s = _end_to_end(tmp)
+            e2e = (
+                f"`tam process` end to end on a {log_s:g} s orbit log (start-up, decoding, "
+                f"writing): {wall_s:.2f} s wall = {log_s / wall_s:.1f}x real time "
+                "(one pinned core)."
+            )
     table = _table(rows)
     per_run = "\n".join(
         f"| {r.scenario} | {r.seed} | {r.method} | {r.ape_m:.3f} | {r.rpe_m:.4f} "
@@ -219,9 +229,7 @@ def main() -> None:
     )
     text = (
         f"# Odometry benchmark ({args.duration:g} s flights, seeds "
-        f"{' '.join(map(str, args.seeds))}; medians over seeds)\n\n{table}\n\n"
-        f"`tam process` end to end on a {log_s:g} s orbit log (start-up, decoding, writing): "
-        f"{wall_s:.2f} s wall = {log_s / wall_s:.1f}x real time (one pinned core).\n\n"
+        f"{' '.join(map(str, args.seeds))}; medians over seeds)\n\n{table}\n\n{e2e}\n\n"
         "Per run:\n\n| scenario | seed | method | APE m (SE(3)) | RPE(1 s) m | ms/sweep |\n"
         f"|---|---|---|---|---|---|\n{per_run}\n"
     )

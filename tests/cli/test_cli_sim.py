@@ -106,12 +106,19 @@ def test_eval_of_ro_on_a_simulated_log_equals_evo(short_log: Path, tmp_path: Pat
         assert abs(ours.translation_m.rmse - ape.get_statistic(metrics.StatisticsType.rmse)) < 1e-6
 
 
+def _interruptible() -> None:
+    """In the child before exec: Ctrl-C's default action, as at a terminal. A suite started in
+    the background by a non-interactive shell runs with SIGINT ignored, which children inherit,
+    and Python then installs no KeyboardInterrupt handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_interrupted_sim_leaves_no_log_that_looks_complete(tmp_path: Path) -> None:
     """Ctrl-C mid-simulation: neither the log nor its partial file is left behind."""
     out = tmp_path / "long.mcap"
     partial = tmp_path / "long.mcap.partial"
     command = tam_command("sim", "--duration", "600", "--out", str(out), "--no-progress")
-    with subprocess.Popen(command, stdout=subprocess.DEVNULL) as proc:
+    with subprocess.Popen(command, stdout=subprocess.DEVNULL, preexec_fn=_interruptible) as proc:
         try:
             deadline = time.monotonic() + 60.0
             while not (partial.exists() and partial.stat().st_size > 100_000):

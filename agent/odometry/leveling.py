@@ -3,8 +3,11 @@
 Odometry starts from the flight controller's pose, so the whole trajectory inherits the FC's tilt
 error at that moment (a gravity-aided filter: ~0.2°, i.e. 7 cm at 20 m from the start). The first
 sweep sees the floor below the drone with thousands of points; the floor's normal, fitted to
-them, gives the tilt to a few thousandths of a degree, and the rotation that makes it vertical —
-about the drone's position, keeping the FC's yaw and position — becomes the first correction.
+them, gives the tilt to ~0.01–0.025° (range noise, and RO's attitude drift over the sweep's
+second), and the rotation that makes it vertical — about the drone's position, keeping the FC's
+yaw and position — becomes the first correction. The floor's height comes from the sweep's first
+scans (:func:`floor_at_start`); after the flight, ``tam process`` re-levels on the floor every
+sweep saw (:mod:`agent.odometry.floor_hindsight`).
 
 This assumes a level floor (hangar floors are flat; a drainage slope of s % would tilt the frame
 by 0.57·s°): ``leveling.enabled: false`` keeps the FC's attitude. If no floor is found (too few

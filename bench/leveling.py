@@ -2,11 +2,12 @@
 
 The same 180 s simulated logs (orbit, close-pass, sprint × seeds) through ``tam process``'s
 pipeline with leveling off (``leveling.enabled`` + ``floor_constraint`` off), on the first
-sweep's floor alone (``height_scans: 0``, ``hindsight: false``: up to session 6) and as it is
-by default (the floor's height from the first scans, and hindsight leveling on the whole
-flight's floor). Reported per run: APE
-(SE(3)-aligned RMSE), the error against the truth *without* any alignment (what an inspection
-photo's pose tag inherits), RPE (1 s) and ms per sweep; then medians per scenario.
+sweep's floor as RO deskewed it (``level_redeskewed: false``, ``height_scans: 0``, ``hindsight:
+false``: up to session 6) and as it is by default (leveled on the re-deskewed first sweep's
+floor, its height from the first scans, and hindsight leveling on the whole flight's floor).
+Reported per run: APE (SE(3)-aligned RMSE), the error against the truth *without* any
+alignment (what an inspection photo's pose tag inherits), RPE (1 s) and ms per sweep; then
+medians per scenario.
 
 Run: ``python bench/leveling.py [--seeds 1 2 3] [--duration 180] [--logs DIR]
 [--out bench/results/leveling.md]`` (logs are simulated once into ``--logs`` and reused).
@@ -29,7 +30,7 @@ from agent.sim.runner import write_sim_log
 SCENARIOS = ("orbit", "close-pass", "sprint")
 VARIANTS: dict[str, dict[str, object]] = {
     "off": {"enabled": False, "floor_constraint": False},
-    "first sweep": {"height_scans": 0, "hindsight": False},
+    "first sweep": {"level_redeskewed": False, "height_scans": 0, "hindsight": False},
     "default": {},
 }
 """Leveling settings compared, by name."""

@@ -154,6 +154,11 @@ class LevelingConfig(_Section):
     floor_search_sweeps: int = Field(
         60, description="no floor under the first sweep (on the ground): look this many more"
     )
+    level_redeskewed: bool = Field(
+        True,
+        description="level on the floor of the re-deskewed first sweep, the one every later sweep "
+        "matches (else on the sweep as RO deskewed it: the two differ by ~0.02°)",
+    )
     height_scans: int = Field(
         8,
         ge=0,

@@ -45,6 +45,8 @@ linearisation broke down (a wrong match): the forward pass is kept."""
 MAX_SMOOTHING_TURN_RAD = float(np.deg2rad(5.0))
 HOLD_INFORMATION = 1e8
 """Pose-graph weight that keeps a standing-still sweep where its predecessor is."""
+MIN_RELEVEL_DEG = 1e-4
+"""A refitted floor tilted less than this against the frame is left as it is."""
 TARGET_BEAM_STRIDE = 2
 """Every n-th beam of a sweep is kept as a matching target (0.5° steps: still cm-dense)."""
 
@@ -227,14 +229,34 @@ class LidarOdometry:
         xi_first = self._gyro_yaw_rate(first_correction, [c for _, c in later], xi_first)
         C_initial, had_floor = self._C_initial, self._floor is not None
         self._reset()
-        self._C_initial = C_initial  # the leveling (a tilt) is the same to first order...
-        # ...but the floor is refitted to the re-deskewed sweep
-        revised = [self._process(first, xi_first).correction]
+        self._C_initial = C_initial
+        revised = [self._process(first, xi_first).correction]  # the floor refitted to it...
+        level = self._level_on_refitted_floor(revised[0]) if had_floor else None
+        if level is not None:  # ...is tilted against the leveling of the sweep RO deskewed
+            R = level[:3, :3]
+            self._reset()
+            self._C_initial = level @ (np.eye(4) if C_initial is None else C_initial)
+            xi_first = np.concatenate([R @ xi_first[:3], R @ xi_first[3:]])
+            revised = [self._process(first, xi_first).correction]
         if not had_floor:
             self._floor = None
         for sweep, _ in later[:-1]:
             revised.append(self._process(sweep).correction)
         return dataclasses.replace(self._process(later[-1][0]), revised=tuple(revised))
+
+    def _level_on_refitted_floor(self, first: SweepCorrection) -> FloatArray | None:
+        """The rotation about the first knot that levels the floor refitted to the re-deskewed
+        first sweep (None: leveling off, no floor, or nothing to level). The leveling was fitted
+        to the sweep as RO deskewed it, and the two fits differ by 0.01–0.025°: the refitted floor
+        is the target every later sweep matches, so the frame would keep that tilt (on orbit
+        seeds 10 and 11 it was the whole of the trajectory's tilt against the truth)."""
+        cfg = self.config.leveling
+        if not (cfg.enabled and cfg.level_redeskewed) or self._floor is None:
+            return None
+        tilt_deg = float(np.degrees(np.arccos(np.clip(self._floor.normal[2], -1.0, 1.0))))
+        if tilt_deg < MIN_RELEVEL_DEG or tilt_deg > cfg.max_tilt_deg:
+            return None
+        return leveling_correction(self._floor.normal, first.pivot)  # shortest arc: heading kept
 
     def _gyro_yaw_rate(
         self, first: SweepCorrection, later: list[SweepCorrection], xi_first: FloatArray

@@ -133,7 +133,9 @@ def _frame_tilt_and_height(log: Path, config: TamConfig) -> tuple[float, float, 
 
 def test_tam_process_levels_on_the_flights_floor_and_anchors_its_height(orbit_log: Path) -> None:
     """Seed 10 is one whose first sweep leaves 0.02° of tilt and 1.7 cm of height (measured)."""
-    off = TamConfig(leveling=LevelingConfig(hindsight=False, height_scans=0))
+    off = TamConfig(
+        leveling=LevelingConfig(level_redeskewed=False, hindsight=False, height_scans=0)
+    )
     on = TamConfig()
     tilt_off, height_off, releveled_off = _frame_tilt_and_height(orbit_log, off)
     tilt_on, height_on, releveled_on = _frame_tilt_and_height(orbit_log, on)

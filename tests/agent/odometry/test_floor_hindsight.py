@@ -132,15 +132,17 @@ def _frame_tilt_and_height(log: Path, config: TamConfig) -> tuple[float, float, 
 
 
 def test_tam_process_levels_on_the_flights_floor_and_anchors_its_height(orbit_log: Path) -> None:
-    """Seed 10 is one whose first sweep leaves 0.02° of tilt and 1.7 cm of height (measured)."""
+    """Seed 10 is one whose first sweep left 0.025° of tilt and 1.9 cm of height (measured)."""
     off = TamConfig(
         leveling=LevelingConfig(level_redeskewed=False, hindsight=False, height_scans=0)
     )
-    on = TamConfig()
+    forward = TamConfig(leveling=LevelingConfig(hindsight=False, height_scans=0))
     tilt_off, height_off, releveled_off = _frame_tilt_and_height(orbit_log, off)
-    tilt_on, height_on, releveled_on = _frame_tilt_and_height(orbit_log, on)
-    assert tilt_off > 0.012  # what the first sweep's floor alone leaves (the test can fail)
+    tilt_forward, _, releveled_forward = _frame_tilt_and_height(orbit_log, forward)
+    tilt_on, height_on, releveled_on = _frame_tilt_and_height(orbit_log, TamConfig())
+    assert tilt_off > 0.012  # what the first sweep's floor as RO deskewed it leaves (can fail)
+    assert tilt_forward < 0.5 * tilt_off  # leveled on the re-deskewed sweep: live gets it too
     assert tilt_on < 0.5 * tilt_off
     assert abs(height_on) < 0.5 * abs(height_off)
-    assert releveled_off is None
-    assert releveled_on is not None and releveled_on == pytest.approx(tilt_off, abs=0.008)
+    assert releveled_off is None and releveled_forward is None
+    assert releveled_on is not None and releveled_on < 0.5 * tilt_off  # what was left over

@@ -1,13 +1,15 @@
 """Hindsight leveling: the whole flight's floor sets the frame's tilt (``tam process``, *Refine*).
 
-The frame is leveled on the floor under the first sweep (:mod:`agent.odometry.leveling`), and
-that one sweep's fit carries ~0.01–0.025° of tilt (range noise, the FC's attitude drift over the
-sweep's second), which every pose inherits: 0.35–0.9 cm of height error 20 m from the start.
-Every later sweep sees the floor too. After the pose graph has settled the knots, the floor points
-of all sweeps, moved with their knots, are fitted with one plane; if the floor is level (the
-assumption leveling already makes) its tilt in our frame is the frame's tilt, and rotating every
-correction about the start (the frame's anchor, whose position RO fixes) by the shortest arc
-that levels it removes it. The shortest arc has no vertical component: the heading is kept.
+The frame is leveled on the first sweep's floor, again once that sweep is re-deskewed
+(:mod:`agent.odometry.leveling`, ``LidarOdometry._level_on_refitted_floor``), which leaves the
+frame level to ~0.001° on an orbit. What the first sweep cannot see stays: a floor first seen
+after a take-off from it becomes the target in the FC's tilted frame, and a tilt the keyframes
+pick up later stays in them. Every sweep sees the floor. After the pose graph has settled the
+knots, the floor points of all sweeps, moved with their knots, are fitted with one plane; if the
+floor is level (the assumption leveling already makes) its tilt in our frame is the frame's tilt,
+and rotating every correction about the start (the frame's anchor, whose position RO fixes) by
+the shortest arc that levels it removes it. The shortest arc has no vertical component: the
+heading is kept.
 """
 
 from __future__ import annotations

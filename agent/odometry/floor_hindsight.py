@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from agent.odometry.leveling import FloorPlane, leveling_correction
-from agent.odometry.motion_model import SweepCorrection
+from agent.odometry.leveling import FloorPlane, leveling_correction, tilt_deg
+from agent.odometry.motion_model import SweepCorrection, rotated_xi
 
 FloatArray = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
@@ -86,11 +86,11 @@ def relevel(
 ) -> tuple[list[SweepCorrection], Releveling] | None:
     """The corrections with the frame rotated about ``anchor_xyz`` so that ``normal_up`` is
     +z, or None if that tilt is implausible (:data:`MAX_RELEVEL_DEG`)."""
-    tilt_deg = float(np.degrees(np.arccos(np.clip(normal_up[2], -1.0, 1.0))))
-    if tilt_deg > MAX_RELEVEL_DEG:
+    tilt = tilt_deg(normal_up)
+    if tilt > MAX_RELEVEL_DEG:
         logger.warning(
             "the flight's floor is tilted %.2f° in the frame: not re-leveled (sloped floor?)",
-            tilt_deg,
+            tilt,
         )
         return None
     L = leveling_correction(normal_up, anchor_xyz)  # shortest arc: the heading is kept
@@ -100,9 +100,9 @@ def relevel(
             c.t0_ns,
             c.t1_ns,
             L @ c.C_start,
-            np.concatenate([R @ c.xi[:3], R @ c.xi[3:]]),  # L·D(s)·L⁻¹ is D'(s) about L·pivot
+            rotated_xi(R, c.xi),  # L·D(s)·L⁻¹ is D'(s) about L·pivot
             R @ c.pivot + L[:3, 3],
         )
         for c in corrections
     ]
-    return moved, Releveling(L, tilt_deg)
+    return moved, Releveling(L, tilt)

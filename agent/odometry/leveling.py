@@ -64,6 +64,11 @@ class FloorPlane:
         return Geometry(index, centre, np.broadcast_to(self.normal, (index.size, 3)).copy())
 
 
+def tilt_deg(normal_up: FloatArray) -> float:
+    """Angle (°) between a unit upward normal and +z."""
+    return float(np.degrees(np.arccos(np.clip(normal_up[2], -1.0, 1.0))))
+
+
 def fit_floor(
     points_odom: FloatArray, drone_xyz: FloatArray, config: LevelingConfig
 ) -> FloorPlane | None:
@@ -91,9 +96,9 @@ def fit_floor(
         normal = vt[2] if vt[2, 2] > 0 else -vt[2]
         offset = -float(normal @ centroid)
     rms_m = float(np.sqrt(np.mean((inliers @ normal + offset) ** 2)))
-    tilt_deg = float(np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))))
-    if tilt_deg > config.max_tilt_deg or rms_m > config.max_rms_m:
-        logger.info("no level floor (tilt %.2f°, rms %.3f m): FC attitude kept", tilt_deg, rms_m)
+    tilt = tilt_deg(normal)
+    if tilt > config.max_tilt_deg or rms_m > config.max_rms_m:
+        logger.info("no level floor (tilt %.2f°, rms %.3f m): FC attitude kept", tilt, rms_m)
         return None
     return FloorPlane(normal, offset, config.floor_band_m)
 

@@ -41,6 +41,11 @@ def correction_matrices(xi: FloatArray, pivot: FloatArray, s: FloatArray) -> Flo
     return D
 
 
+def rotated_xi(R: FloatArray, xi: FloatArray) -> FloatArray:
+    """ξ of ``L·D·L⁻¹`` for a rotation ``L`` (``R``) that fixes the pivot: both parts turned."""
+    return np.concatenate([R @ xi[:3], R @ xi[3:]])
+
+
 @dataclass(frozen=True, slots=True)
 class SweepCorrection:
     """The estimated correction of one sweep (see the module docstring)."""

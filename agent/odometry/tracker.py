@@ -24,9 +24,20 @@ from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
 from agent.odometry.floor_hindsight import Releveling, floor_sample, relevel, whole_floor_normal
 from agent.odometry.gyro import GyroTrack
-from agent.odometry.leveling import FloorPlane, fit_floor, floor_at_start, leveling_correction
+from agent.odometry.leveling import (
+    FloorPlane,
+    fit_floor,
+    floor_at_start,
+    leveling_correction,
+    tilt_deg,
+)
 from agent.odometry.local_map import Keyframe, KeyframeMap, MultiPlaneTarget
-from agent.odometry.motion_model import MAX_EXTRAPOLATION, SweepCorrection, correction_matrix
+from agent.odometry.motion_model import (
+    MAX_EXTRAPOLATION,
+    SweepCorrection,
+    correction_matrix,
+    rotated_xi,
+)
 from agent.odometry.organized import OrganizedCloud
 from agent.odometry.pose_graph import FIXED_TARGET, GraphFactor, twist_transport
 from agent.odometry.pose_graph import solve as solve_pose_graph
@@ -233,10 +244,9 @@ class LidarOdometry:
         revised = [self._process(first, xi_first).correction]  # the floor refitted to it...
         level = self._level_on_refitted_floor(revised[0]) if had_floor else None
         if level is not None:  # ...is tilted against the leveling of the sweep RO deskewed
-            R = level[:3, :3]
             self._reset()
             self._C_initial = level @ (np.eye(4) if C_initial is None else C_initial)
-            xi_first = np.concatenate([R @ xi_first[:3], R @ xi_first[3:]])
+            xi_first = rotated_xi(level[:3, :3], xi_first)
             revised = [self._process(first, xi_first).correction]
         if not had_floor:
             self._floor = None
@@ -253,8 +263,8 @@ class LidarOdometry:
         cfg = self.config.leveling
         if not (cfg.enabled and cfg.level_redeskewed) or self._floor is None:
             return None
-        tilt_deg = float(np.degrees(np.arccos(np.clip(self._floor.normal[2], -1.0, 1.0))))
-        if tilt_deg < MIN_RELEVEL_DEG or tilt_deg > cfg.max_tilt_deg:
+        tilt = tilt_deg(self._floor.normal)
+        if tilt < MIN_RELEVEL_DEG or tilt > cfg.max_tilt_deg:
             return None
         return leveling_correction(self._floor.normal, first.pivot)  # shortest arc: heading kept
 

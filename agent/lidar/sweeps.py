@@ -104,16 +104,31 @@ class SweepAssembler:
         return self._drain()
 
     def flush(self) -> list[Sweep]:
-        """End of data: the partial sweep in progress is dropped (it is not a half turn)."""
+        """End of data: the scans still waiting for readings past them take θ from the readings
+        there are, and the partial sweep in progress is emitted if it covers
+        ``min_last_sweep_fraction`` of a half turn (a log's last second would otherwise be
+        extrapolated from the sweep before it). Dropped if it covers less."""
+        done = self._drain(final=True)
+        scans, index = self._current, self._current_index
         self._current, self._current_index = [], None
-        return []
+        if index is None or len(scans) < 2:
+            return done
+        sweep = register_sweep(index, scans, self.encoder, self.T_base_mount, self.config)
+        theta = sweep.theta_rad[:, 0]
+        covered = abs(float(theta[-1] - theta[0])) / HALF_TURN_RAD
+        return [*done, sweep] if covered >= self.config.min_last_sweep_fraction else done
 
-    def _drain(self) -> list[Sweep]:
+    def _drain(self, final: bool = False) -> list[Sweep]:
+        """Sweeps completed by the scans whose θ is settled (``final``: every scan the readings
+        cover; the others are dropped)."""
         done: list[Sweep] = []
         while self._waiting:
             scan = self._waiting[0]
             last_beam_ns = scan.stamp_ns + int(scan.ranges_m.shape[0] * scan.beam_period_ns)
-            if not self.encoder.settled(last_beam_ns):
+            if final and not self.encoder.covers(last_beam_ns):
+                self._waiting.popleft()
+                continue
+            if not (final or self.encoder.settled(last_beam_ns)):
                 break
             self._waiting.popleft()
             if not self.encoder.covers(scan.stamp_ns):

@@ -50,6 +50,13 @@ class RegistrationConfig(_Section):
     grazing_gap_factor: float = Field(
         8.0, description="neighbour gap above factor·r·Δα on both sides: beam grazes the surface"
     )
+    min_last_sweep_fraction: float = Field(
+        0.25,
+        ge=0.0,
+        le=1.0,
+        description="end of a log: the partial sweep in progress is processed if it covers this "
+        "fraction of a half turn (else the log's last second is extrapolated from the one before)",
+    )
 
 
 class MatchingConfig(_Section):

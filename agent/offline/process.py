@@ -83,6 +83,7 @@ def process_log(
             yield from assembler.add_scan(scan)
             if on_progress is not None and (i % PROGRESS_EVERY_SCANS == 0 or i == total):
                 on_progress(i, total)
+        yield from assembler.flush()
 
     # registration runs a few sweeps ahead of the odometry when a second core can take it
     with closing(ahead(sweeps()) if pipelined and spare_core() else sweeps()) as stream:

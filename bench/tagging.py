@@ -60,6 +60,9 @@ class Row:
     rot_rmse_deg: float
     rot_p95_deg: float
     rot_max_deg: float
+    flight_max_m: float
+    """The worst camera position over every pose of the stream after the warm-up: what a tag
+    at the worst instant would get (the 1 s exposures sample it)."""
 
 
 def _errors(tags: list[tagging.ImageTag], truth: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -73,13 +76,15 @@ def _errors(tags: list[tagging.ImageTag], truth: np.ndarray) -> tuple[np.ndarray
     )
 
 
-def _row(source: str, seed: int, tags: list[tagging.ImageTag], truth: np.ndarray) -> Row:
+def _row(
+    source: str, seed: int, tags: list[tagging.ImageTag], truth: np.ndarray, flight_max_m: float
+) -> Row:
     pos, rot, n_interp = _errors(tags, truth)
     rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
     return Row(
         source, seed, len(tags), n_interp,
         rms(pos), float(np.percentile(pos, 95)), float(pos.max()),
-        rms(rot), float(np.percentile(rot, 95)), float(rot.max()),
+        rms(rot), float(np.percentile(rot, 95)), float(rot.max()), flight_max_m,
     )  # fmt: skip
 
 
@@ -129,6 +134,16 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     def tag_all(stamps_ns: np.ndarray, T: np.ndarray) -> list[tagging.ImageTag]:
         return [tagging.tag_image(stamps_ns, T, int(e), T_base_camera) for e in exposures]
 
+    def flight_max_m(stamps_ns: np.ndarray, T: np.ndarray) -> float:
+        keep = stamps_ns >= first
+        p, R_true = sim.trajectory.poses((stamps_ns[keep] - sim.start_ns) / NS_PER_S)
+        cam_true = se3.compose(se3.from_rotation_translation(R_true, p), T_base_camera)
+        cam = se3.compose(T[keep], T_base_camera)
+        return float(np.linalg.norm(cam[:, :3, 3] - cam_true[:, :3, 3], axis=1).max())
+
+    def row(source: str, stamps_ns: np.ndarray, T: np.ndarray) -> Row:
+        return _row(source, seed, tag_all(stamps_ns, T), truth, flight_max_m(stamps_ns, T))
+
     gt_stamps = stamps
     gt_pos, gt_R = sim.trajectory.poses((gt_stamps - sim.start_ns) / NS_PER_S)
     T_gt = se3.from_rotation_translation(gt_R, gt_pos)
@@ -137,27 +152,27 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_forward = forward.trajectory.T[::POSE_DECIMATION]
     T_live = live_poses(result, ro_stamps, ro_T)
     return [
-        _row(HINDSIGHT, seed, tag_all(stamps, T_tam), truth),
-        _row("  same, origin-aligned", seed, tag_all(stamps, align_origin(T_gt, T_tam)), truth),
-        _row("  same, SE(3)-aligned", seed, tag_all(stamps, align_se3(T_gt, T_tam)), truth),
-        _row(FORWARD, seed, tag_all(stamps, T_forward), truth),
-        _row(LIVE, seed, tag_all(ro_stamps, T_live), truth),
-        _row("ground truth 50 Hz (interpolation only)", seed, tag_all(gt_stamps, T_gt), truth),
-        _row("RO 50 Hz", seed, tag_all(ro_stamps, ro_T), truth),
-    ]  # fmt: skip
+        row(HINDSIGHT, stamps, T_tam),
+        row("  same, origin-aligned", stamps, align_origin(T_gt, T_tam)),
+        row("  same, SE(3)-aligned", stamps, align_se3(T_gt, T_tam)),
+        row(FORWARD, stamps, T_forward),
+        row(LIVE, ro_stamps, T_live),
+        row("ground truth 50 Hz (interpolation only)", gt_stamps, T_gt),
+        row("RO 50 Hz", ro_stamps, ro_T),
+    ]
 
 
 def _table(rows: list[Row]) -> list[str]:
     lines = [
         "| poses tagged against | seed | images | interpolated | pos RMSE m | pos p95 m "
-        "| pos max m | rot RMSE ° | rot p95 ° | rot max ° |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| pos max m | rot RMSE ° | rot p95 ° | rot max ° | pos max, any instant m |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r.source} | {r.seed} | {r.n} | {r.interpolated} | {r.pos_rmse_m:.4f} | "
             f"{r.pos_p95_m:.4f} | {r.pos_max_m:.4f} | {r.rot_rmse_deg:.4f} | {r.rot_p95_deg:.4f} "
-            f"| {r.rot_max_deg:.5f} |"
+            f"| {r.rot_max_deg:.5f} | {r.flight_max_m:.4f} |"
         )
     return lines
 
@@ -207,9 +222,13 @@ def main(argv: list[str] | None = None) -> int:
         worst_rot = max(r.rot_max_deg for r in sel)
         worst_rmse = max(r.pos_rmse_m for r in sel)
         met = worst_pos <= TARGET_POSITION_M and worst_rot <= TARGET_ORIENTATION_DEG
+        passing = [r.seed for r in sel if r.pos_max_m <= TARGET_POSITION_M]
+        anywhere = [r.seed for r in sel if r.flight_max_m <= TARGET_POSITION_M]
         verdicts.append(
             f"{source}: position RMSE ≤ {worst_rmse:.4f} m, worst tag {worst_pos:.4f} m, "
-            f"{worst_rot:.4f}° — " + ("met" if met else "NOT met") + " for every tag."
+            f"{worst_rot:.4f}° — " + ("met" if met else "NOT met") + " for every tag; every "
+            f"tag within {TARGET_POSITION_M} m on {len(passing)} of {len(sel)} seeds, and at any "
+            f"instant on {len(anywhere)} of {len(sel)}."
         )
     verdict = (
         f"Target (issue #8): interpolated tags within {TARGET_POSITION_M} m and "

@@ -54,6 +54,12 @@ class Sweep:
     def scan_count(self) -> int:
         return int(self.ranges_m.shape[0])
 
+    @property
+    def half_turn_fraction(self) -> float:
+        """The part of a half turn of θ its scans span (~0.97 whole, less when partial)."""
+        theta = self.theta_rad[:, 0]
+        return abs(float(theta[-1] - theta[0])) / HALF_TURN_RAD if theta.size > 1 else 0.0
+
 
 def register_sweep(
     index: int,
@@ -114,9 +120,8 @@ class SweepAssembler:
         if index is None or len(scans) < 2:
             return done
         sweep = register_sweep(index, scans, self.encoder, self.T_base_mount, self.config)
-        theta = sweep.theta_rad[:, 0]
-        covered = abs(float(theta[-1] - theta[0])) / HALF_TURN_RAD
-        return [*done, sweep] if covered >= self.config.min_last_sweep_fraction else done
+        enough = sweep.half_turn_fraction >= self.config.min_last_sweep_fraction
+        return [*done, sweep] if enough else done
 
     def _drain(self, final: bool = False) -> list[Sweep]:
         """Sweeps completed by the scans whose θ is settled (``final``: every scan the readings

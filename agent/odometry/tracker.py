@@ -197,9 +197,7 @@ class LidarOdometry:
         the next one starts the odometry."""
         if self.corrections:
             return False
-        theta = sweep.theta_rad[:, 0]
-        covered = abs(float(theta[-1] - theta[0])) / np.pi if theta.size > 1 else 0.0
-        return covered < self.config.matching.min_first_sweep_fraction
+        return sweep.half_turn_fraction < self.config.matching.min_first_sweep_fraction
 
     def process(self, sweep: Sweep) -> SweepResult:
         """Correct one sweep (sweeps in time order, RO covering each: :meth:`ready_for`)."""

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agent.lidar.encoder import EncoderTrack
-from agent.lidar.sweeps import HALF_TURN_RAD, Scan, Sweep, SweepAssembler
+from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
 from agent.odometry.config import RegistrationConfig
 from agent.sim import laser_geometry as lg
 from agent.sim.servo import ServoModel
@@ -32,17 +32,12 @@ def _assemble(
     return complete, assembler.flush()
 
 
-def _covered(sweep: Sweep) -> float:
-    theta = sweep.theta_rad[:, 0]
-    return abs(float(theta[-1] - theta[0])) / HALF_TURN_RAD
-
-
 def test_the_partial_last_sweep_is_emitted_up_to_the_last_covered_scan() -> None:
     complete, flushed = _assemble(5.8, RegistrationConfig())  # half a second past the readings
     assert [s.index for s in complete] == [0, 1, 2, 3, 4]
     assert [s.index for s in flushed] == [5]
     last = flushed[0]
-    assert 0.25 <= _covered(last) < 0.75
+    assert 0.25 <= last.half_turn_fraction < 0.75
     assert complete[-1].t1_ns < last.t0_ns
     # Up to the last scan the readings cover: the later ones have no angle and are dropped.
     last_scan_ns = last.t0_ns + int(last.beam_dt_ns[-1, 0])
@@ -57,12 +52,12 @@ def test_scans_waiting_for_readings_can_complete_a_sweep_at_the_end() -> None:
     complete, flushed = _assemble(5.0, RegistrationConfig(), readings_end_s=4.84)
     assert [s.index for s in complete] == [0, 1, 2, 3]
     assert [s.index for s in flushed] == [4]
-    assert _covered(flushed[0]) > 0.9
+    assert flushed[0].half_turn_fraction > 0.9
 
 
 def test_a_partial_sweep_below_the_fraction_is_dropped() -> None:
     _, flushed = _assemble(5.8, RegistrationConfig())
-    needed = _covered(flushed[-1]) + 0.01
+    needed = flushed[-1].half_turn_fraction + 0.01
     _, dropped = _assemble(5.8, RegistrationConfig(min_last_sweep_fraction=needed))
     assert flushed and dropped == []
 

@@ -52,12 +52,19 @@ class WallFit:
     inliers: int
 
 
-def _plane_through(p: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Unit normals (K, 3) and offsets (K,) of planes through point triples (K, 3, 3)."""
+MIN_TRIPLE_AREA_M2 = 1e-4
+"""Point triples spanning less (twice the triangle's area: a repeated point, or three nearly in
+a line) define no plane. Their zero normal would call every point an inlier."""
+
+
+def _plane_through(p: FloatArray) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """Unit normals (K, 3), offsets (K,) and which are planes at all (K,), for point triples
+    (K, 3, 3); a degenerate triple's normal and offset are 0."""
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     norm = np.linalg.norm(n, axis=1)
-    n = n / np.where(norm > 0, norm, np.inf)[:, None]
-    return n, np.einsum("ki,ki->k", n, p[:, 0])
+    plane = norm > MIN_TRIPLE_AREA_M2
+    n = n / np.where(plane, norm, np.inf)[:, None]
+    return n, np.einsum("ki,ki->k", n, p[:, 0]), plane
 
 
 def fit_wall(points_base: FloatArray, rng: np.random.Generator) -> WallFit | None:
@@ -70,11 +77,13 @@ def fit_wall(points_base: FloatArray, rng: np.random.Generator) -> WallFit | Non
         return None
     sample = p[rng.choice(p.shape[0], min(RANSAC_POINTS, p.shape[0]), replace=False)]
     triples = sample[rng.integers(0, sample.shape[0], (RANSAC_TRIALS, 3))]
-    n, d = _plane_through(triples)
+    n, d, plane = _plane_through(triples)
     n = np.where((n[:, 0] < 0)[:, None], -n, n)
     d = np.einsum("ki,ki->k", n, triples[:, 0])
-    ok = (np.abs(n[:, 2]) < MAX_NORMAL_TILT) & (
-        np.abs(np.arctan2(n[:, 1], n[:, 0])) < MAX_NORMAL_YAW_RAD
+    ok = (
+        plane
+        & (np.abs(n[:, 2]) < MAX_NORMAL_TILT)
+        & (np.abs(np.arctan2(n[:, 1], n[:, 0])) < MAX_NORMAL_YAW_RAD)
     )
     if not ok.any():
         return None

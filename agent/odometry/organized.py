@@ -36,6 +36,12 @@ biases toward the beams): not used."""
 PATCH_SPREAD_RATIO = 0.005
 """A patch spans two lines by construction, so only a near-degenerate spread is refused (a far
 wall's patch is ~0.5 m along the lines and ~2 m across them)."""
+TWO_LINE_MAX_ANGLE_RAD = np.deg2rad(15.0)
+"""A two-line patch (the line on one side has no return there) is refused when its lines, each
+with the lines beyond it, lie on a plane turned more than this from its own. Two parallel scan
+lines always span a plane, even on two faces of a column's corner: on orbit seed 5 such a plane,
+at 60° to both faces, pulled a sweep 6 cm along x. A far wall's two-line patch is kept: the lines
+beyond it are on the same wall."""
 
 
 class OrganizedCloud:
@@ -129,11 +135,61 @@ def _window(
     return table[s1, b1] - table[s0, b1] - table[s1, b0] + table[s0, b0]
 
 
+def _window_planes(total: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Scatter eigenvalues (ascending) and smallest-eigenvalue unit normals of windows, from
+    their moment sums ``(M, 10)``."""
+    inv_n = 1.0 / np.maximum(total[:, 0], 1.0)
+    mean = total[:, 1:4] * inv_n[:, None]
+    second = total[:, 4:10] * inv_n[:, None]
+    cov = np.empty((total.shape[0], 3, 3))
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        cov[:, i, j] = cov[:, j, i] = second[:, k] - mean[:, i] * mean[:, j]
+    return eigen_smallest(cov)
+
+
+def _is_plane(eigval: FloatArray) -> npt.NDArray[np.bool_]:
+    """Thin, flat (not a curved edge) and spread in two directions."""
+    return (
+        (eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1])
+        & (eigval[:, 0] < MAX_PLANE_THICKNESS_M**2)
+        & (eigval[:, 1] > MIN_PATCH_SPREAD_M**2)
+    )
+
+
+def _returns_on(table: FloatArray, row: IntArray, b0: IntArray, b1: IntArray) -> IntArray:
+    """Valid cells in beams ``[b0, b1)`` of scan line ``row`` (0 for a row outside the grid)."""
+    scans = table.shape[0] - 1
+    inside = (row >= 0) & (row < scans)
+    r = np.clip(row, 0, scans - 1)
+    return np.where(inside, _window(table, r, r + 1, b0, b1)[:, 0], 0.0).astype(np.int64)
+
+
+def _beyond_disagrees(
+    table: FloatArray, line: IntArray, step: IntArray, b0: IntArray, b1: IntArray,
+    normal: FloatArray,
+) -> npt.NDArray[np.bool_]:  # fmt: skip
+    """Whether ``line`` and the two lines beyond it (``line + step``, ``line + 2 step``), where
+    at least two of them have returns, lie on a plane more than
+    :data:`TWO_LINE_MAX_ANGLE_RAD` from ``normal``."""
+    scans = table.shape[0] - 1
+    far = line + 2 * step
+    lo, hi = np.clip(np.minimum(line, far), 0, scans), np.clip(np.maximum(line, far) + 1, 0, scans)
+    total = _window(table, lo, hi, b0, b1)
+    lines = sum(
+        (_returns_on(table, line + k * step, b0, b1) > 0).astype(np.int64) for k in range(3)
+    )
+    eigval, beyond = _window_planes(total)
+    seen = (total[:, 0] >= 5) & (lines >= 2) & _is_plane(eigval)
+    cos = np.abs(np.einsum("ij,ij->i", beyond, normal))
+    return seen & (cos < np.cos(TWO_LINE_MAX_ANGLE_RAD))
+
+
 def _patch_planes(
     table: FloatArray, beams: int, cells: IntArray
 ) -> tuple[npt.NDArray[np.bool_], FloatArray]:
     """Plane normal of the patch (adjacent scan lines × neighbouring beams) around each of
-    ``cells``, and whether it is a good plane: spans two lines, thin, not a line."""
+    ``cells``, and whether it is a good plane: spans two lines, thin, not a line, and (with
+    only two lines) not two faces of a corner."""
     scans = table.shape[0] - 1
     s, b = np.divmod(cells, beams)
     s0, s1 = np.maximum(s - PATCH_SCANS, 0), np.minimum(s + PATCH_SCANS + 1, scans)
@@ -141,16 +197,16 @@ def _patch_planes(
     total = _window(table, s0, s1, b0, b1)
     centre_line = _window(table, s, s + 1, b0, b1)[:, 0]
     n = total[:, 0]
-    inv_n = 1.0 / np.maximum(n, 1.0)
-    mean = total[:, 1:4] * inv_n[:, None]
-    second = total[:, 4:10] * inv_n[:, None]
-    cov = np.empty((cells.size, 3, 3))
-    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-        cov[:, i, j] = cov[:, j, i] = second[:, k] - mean[:, i] * mean[:, j]
-    eigval, normal = eigen_smallest(cov)
+    eigval, normal = _window_planes(total)
     ok = (n >= 5) & (centre_line >= 2) & (n - centre_line >= 2)
-    ok &= eigval[:, 0] < PLANE_EIGEN_RATIO * eigval[:, 1]
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
-    ok &= eigval[:, 0] < MAX_PLANE_THICKNESS_M**2
-    ok &= eigval[:, 1] > MIN_PATCH_SPREAD_M**2
+    ok &= _is_plane(eigval)
+    before = _returns_on(table, s - 1, b0, b1) > 0
+    two = np.flatnonzero(ok & (before != (_returns_on(table, s + 1, b0, b1) > 0)))
+    if two.size:
+        step = np.where(before[two], -1, 1)  # from the cell's line toward its partner
+        w0, w1, nt = b0[two], b1[two], normal[two]
+        corner = _beyond_disagrees(table, s[two] + step, step, w0, w1, nt)
+        corner |= _beyond_disagrees(table, s[two], -step, w0, w1, nt)
+        ok[two[corner]] = False
     return ok, normal

@@ -156,12 +156,12 @@ def _is_plane(eigval: FloatArray) -> npt.NDArray[np.bool_]:
     )
 
 
-def _returns_on(table: FloatArray, row: IntArray, b0: IntArray, b1: IntArray) -> IntArray:
-    """Valid cells in beams ``[b0, b1)`` of scan line ``row`` (0 for a row outside the grid)."""
-    scans = table.shape[0] - 1
-    inside = (row >= 0) & (row < scans)
+def _returns_on(counts: FloatArray, row: IntArray, b0: IntArray, b1: IntArray) -> FloatArray:
+    """Valid cells in beams ``[b0, b1)`` of scan line ``row`` (0 for a row outside the grid),
+    from the summed-area table's count channel."""
+    scans = counts.shape[0] - 1
     r = np.clip(row, 0, scans - 1)
-    return np.where(inside, _window(table, r, r + 1, b0, b1)[:, 0], 0.0).astype(np.int64)
+    return np.where((row >= 0) & (row < scans), _window(counts, r, r + 1, b0, b1), 0.0)
 
 
 def _beyond_disagrees(
@@ -171,17 +171,18 @@ def _beyond_disagrees(
     """Whether ``line`` and the two lines beyond it (``line + step``, ``line + 2 step``), where
     at least two of them have returns, lie on a plane more than
     :data:`TWO_LINE_MAX_ANGLE_RAD` from ``normal``."""
+    counts = table[..., 0]
+    lines = sum((_returns_on(counts, line + k * step, b0, b1) > 0).astype(int) for k in range(3))
     scans = table.shape[0] - 1
     far = line + 2 * step
     lo, hi = np.clip(np.minimum(line, far), 0, scans), np.clip(np.maximum(line, far) + 1, 0, scans)
-    total = _window(table, lo, hi, b0, b1)
-    lines = sum(
-        (_returns_on(table, line + k * step, b0, b1) > 0).astype(np.int64) for k in range(3)
-    )
-    eigval, beyond = _window_planes(total)
-    seen = (total[:, 0] >= 5) & (lines >= 2) & _is_plane(eigval)
-    cos = np.abs(np.einsum("ij,ij->i", beyond, normal))
-    return seen & (cos < np.cos(TWO_LINE_MAX_ANGLE_RAD))
+    out = np.zeros(line.size, dtype=bool)
+    i = np.flatnonzero((lines >= 2) & (_window(counts, lo, hi, b0, b1) >= 5))
+    if i.size:
+        eigval, beyond = _window_planes(_window(table, lo[i], hi[i], b0[i], b1[i]))
+        cos = np.abs(np.einsum("ij,ij->i", beyond, normal[i]))
+        out[i] = _is_plane(eigval) & (cos < np.cos(TWO_LINE_MAX_ANGLE_RAD))
+    return out
 
 
 def _patch_planes(
@@ -201,12 +202,12 @@ def _patch_planes(
     ok = (n >= 5) & (centre_line >= 2) & (n - centre_line >= 2)
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
     ok &= _is_plane(eigval)
-    before = _returns_on(table, s - 1, b0, b1) > 0
-    two = np.flatnonzero(ok & (before != (_returns_on(table, s + 1, b0, b1) > 0)))
-    if two.size:
+    before = _window(table[..., 0], s0, s, b0, b1) > 0
+    two = np.flatnonzero(ok & (before != (_window(table[..., 0], s + 1, s1, b0, b1) > 0)))
+    if two.size:  # both sides checked in one batch: the partner's, then the cell's own
         step = np.where(before[two], -1, 1)  # from the cell's line toward its partner
-        w0, w1, nt = b0[two], b1[two], normal[two]
-        corner = _beyond_disagrees(table, s[two] + step, step, w0, w1, nt)
-        corner |= _beyond_disagrees(table, s[two], -step, w0, w1, nt)
-        ok[two[corner]] = False
+        line = np.concatenate([s[two] + step, s[two]])
+        w0, w1, nt = np.tile(b0[two], 2), np.tile(b1[two], 2), np.tile(normal[two], (2, 1))
+        corner = _beyond_disagrees(table, line, np.concatenate([step, -step]), w0, w1, nt)
+        ok[two[corner[: two.size] | corner[two.size :]]] = False
     return ok, normal

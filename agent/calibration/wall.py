@@ -134,6 +134,11 @@ def estimate_wall(data: RawLogData, *, seed: int = 0) -> ZeroAngleEstimate:
     sweeps = log_sweeps(data, z0)
     if not sweeps:
         raise CalibrationError("no complete sweep in the data")
+    if len(sweeps) < MIN_SWEEPS:
+        raise Unobservable(
+            f"only {len(sweeps)} complete sweep in the data: the wall method needs {MIN_SWEEPS} "
+            "(wait a few seconds and estimate again)"
+        )
     still = _still_sweeps(data, sweeps)
     if len(still) < MIN_SWEEPS:
         raise Unobservable(

@@ -22,6 +22,7 @@ from tests.e2e.conftest import OPERATOR_PASSWORD, login_settings, serving
 START_TIMEOUT_S = 20.0
 AGENT_TIMEOUT_MS = 60_000
 SIM_TRUE_ZERO_RAD = 0.0375  # the static scenario's zero angle (DEFAULT_ZERO_ANGLE_RAD)
+ESTIMATE_SECONDS = 8
 
 
 @dataclass
@@ -76,6 +77,7 @@ def _wait_calibration(page: Page, base_url: str, timeout_s: float) -> dict[str, 
 
 def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path: Path) -> None:
     agent = start_agent(station.endpoint, tmp_path)
+    started = time.monotonic()
     try:
         login = page.request.post(f"{station.base_url}/api/login",
                                   data={"password": OPERATOR_PASSWORD})  # fmt: skip
@@ -111,9 +113,11 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
         assert applied == pytest.approx(math.radians(candidate_deg), abs=1e-9)
         expect(page.locator("#cal-history tbody tr")).to_have_count(1, timeout=10_000)
 
-        # The wall estimate over the last seconds finds the simulator's truth again.
+        # The wall estimate over the last seconds finds the simulator's truth again. The agent
+        # keeps what it has flown: 8 s asked of a younger agent is fewer sweeps (a CI run had 2).
+        time.sleep(max(0.0, started + ESTIMATE_SECONDS + 2.0 - time.monotonic()))
         page.select_option("#cal-method", "wall")
-        page.fill("#cal-seconds", "8")
+        page.fill("#cal-seconds", str(ESTIMATE_SECONDS))
         page.click("#cal-estimate")
         expect(page.locator("#cal-estimate-out")).to_contain_text("±", timeout=AGENT_TIMEOUT_MS)
         estimated_deg = float(page.locator("#cal-estimate-out").inner_text().split("°")[0])

@@ -71,6 +71,18 @@ def test_live_ring_gives_the_same_answer_as_the_file() -> None:
     assert abs(est.zero_angle_rad - STATIC_TRUE_RAD) < TARGET_RAD
 
 
+def test_a_young_ring_says_it_has_too_few_sweeps() -> None:
+    """Asked for 8 s by an agent up for 1.6 s (one complete sweep), the wall method says so."""
+    scenario = with_zero_angle(scenario_by_name("static"), STATIC_TRUE_RAD)
+    sim = HangarSimulator(scenario, seed=5)
+    ring = RawRing(keep_s=60.0)
+    ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
+    for event in sim.events(1.6):
+        ring.add(*event_message(event))
+    with pytest.raises(Unobservable, match="only 1 complete sweep in the data"):
+        estimate_zero_angle(ring.data(8.0, RECORDED_RAD), "wall")
+
+
 @given(st.floats(-1e4, 1e4, allow_nan=False))
 def test_wrap_angle_is_in_half_open_range_and_equivalent(angle: float) -> None:
     w = wrap_angle(angle)

@@ -57,15 +57,20 @@ def test_wall_refuses_a_flight(orbit_log: Path) -> None:
         estimate_zero_angle(load_raw_log(orbit_log), "wall")
 
 
-def test_live_ring_gives_the_same_answer_as_the_file() -> None:
-    """The agent's ring of raw messages feeds the estimators like a recorded log."""
+def _static_ring(flown_s: float, keep_s: float) -> RawRing:
+    """The agent's ring after ``flown_s`` of the static hover (zero angle STATIC_TRUE_RAD)."""
     scenario = with_zero_angle(scenario_by_name("static"), STATIC_TRUE_RAD)
     sim = HangarSimulator(scenario, seed=5)
-    ring = RawRing(keep_s=8.0)
+    ring = RawRing(keep_s=keep_s)
     ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
-    for event in sim.events(10.0):
+    for event in sim.events(flown_s):
         ring.add(*event_message(event))
-    data = ring.data(6.0, RECORDED_RAD)
+    return ring
+
+
+def test_live_ring_gives_the_same_answer_as_the_file() -> None:
+    """The agent's ring of raw messages feeds the estimators like a recorded log."""
+    data = _static_ring(10.0, keep_s=8.0).data(6.0, RECORDED_RAD)
     assert 5.5 < data.duration_s <= 6.0
     est = estimate_zero_angle(data, "wall")
     assert abs(est.zero_angle_rad - STATIC_TRUE_RAD) < TARGET_RAD
@@ -73,12 +78,7 @@ def test_live_ring_gives_the_same_answer_as_the_file() -> None:
 
 def test_a_young_ring_says_it_has_too_few_sweeps() -> None:
     """Asked for 8 s by an agent up for 1.6 s (one complete sweep), the wall method says so."""
-    scenario = with_zero_angle(scenario_by_name("static"), STATIC_TRUE_RAD)
-    sim = HangarSimulator(scenario, seed=5)
-    ring = RawRing(keep_s=60.0)
-    ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
-    for event in sim.events(1.6):
-        ring.add(*event_message(event))
+    ring = _static_ring(1.6, keep_s=60.0)
     with pytest.raises(Unobservable, match="only 1 complete sweep in the data"):
         estimate_zero_angle(ring.data(8.0, RECORDED_RAD), "wall")
 

@@ -196,14 +196,15 @@ def _patch_planes(
     s0, s1 = np.maximum(s - PATCH_SCANS, 0), np.minimum(s + PATCH_SCANS + 1, scans)
     b0, b1 = np.maximum(b - PATCH_BEAMS, 0), np.minimum(b + PATCH_BEAMS + 1, beams)
     total = _window(table, s0, s1, b0, b1)
-    centre_line = _window(table, s, s + 1, b0, b1)[:, 0]
+    counts = table[..., 0]
+    centre_line = _returns_on(counts, s, b0, b1)
     n = total[:, 0]
     eigval, normal = _window_planes(total)
     ok = (n >= 5) & (centre_line >= 2) & (n - centre_line >= 2)
     ok &= eigval[:, 1] > PATCH_SPREAD_RATIO * eigval[:, 2]
     ok &= _is_plane(eigval)
-    before = _window(table[..., 0], s0, s, b0, b1) > 0
-    two = np.flatnonzero(ok & (before != (_window(table[..., 0], s + 1, s1, b0, b1) > 0)))
+    before = _returns_on(counts, s - 1, b0, b1) > 0
+    two = np.flatnonzero(ok & (before != (_returns_on(counts, s + 1, b0, b1) > 0)))
     if two.size:  # both sides checked in one batch: the partner's, then the cell's own
         step = np.where(before[two], -1, 1)  # from the cell's line toward its partner
         line = np.concatenate([s[two] + step, s[two]])

@@ -11,7 +11,8 @@ from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
+
+from agent.odometry.nearest import NearestTree
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -56,7 +57,7 @@ class TargetCloud:
     def __init__(self, points: FloatArray, source: IntArray | None = None) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.source = source
-        self.tree = cKDTree(self.points, balanced_tree=False) if len(self.points) else None
+        self.tree = NearestTree(self.points)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -73,9 +74,9 @@ def _neighbourhoods(
 ) -> tuple[IntArray, FloatArray, IntArray | None]:
     """Indices of queries with ``k`` neighbours all within ``max_distance_m``, those
     neighbours ``(M, k, 3)`` and the source label of each one's nearest neighbour."""
-    if target.tree is None or len(target) < k or len(query) == 0:
+    if len(target) < k or len(query) == 0:
         return np.empty(0, dtype=np.int64), np.empty((0, k, 3)), None
-    dist, idx = target.tree.query(query, k=k, distance_upper_bound=max_distance_m)
+    dist, idx = target.tree.query(query, k, max_distance_m)
     ok = np.isfinite(dist[:, -1])
     source = None if target.source is None else target.source[idx[ok, 0]]
     return np.flatnonzero(ok), target.points[idx[ok]], source

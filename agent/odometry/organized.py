@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from agent.odometry.correspondences import (
     MAX_PLANE_THICKNESS_M,
     PLANE_EIGEN_RATIO,
     Geometry,
 )
+from agent.odometry.nearest import NearestTree
 from agent.odometry.sym3 import eigen_smallest
 from shared.voxel import voxel_first_indices
 
@@ -57,7 +57,7 @@ class OrganizedCloud:
         valid = np.flatnonzero(np.all(np.isfinite(flat), axis=1))
         self.cells = valid[voxel_first_indices(flat[valid], TREE_VOXEL_M)]
         self.points = flat[self.cells]
-        self.tree = cKDTree(self.points, balanced_tree=False) if self.points.size else None
+        self.tree = NearestTree(self.points)
         # Planes are fitted lazily, once per cell, for the cells matching actually asks about,
         # from window sums of the grid's moments (a summed-area table built at first use).
         self._moments: FloatArray | None = None
@@ -97,9 +97,9 @@ class OrganizedCloud:
         surface (the fuselage) the centroid sits inside by a third of the sagitta and would bias
         residuals.
         """
-        if self.tree is None or len(query) == 0:
+        if len(self.tree) == 0 or len(query) == 0:
             return Geometry(np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3)))
-        dist, j = self.tree.query(query, distance_upper_bound=max_distance_m)
+        dist, j = self.tree.query(query, 1, max_distance_m)
         found = np.flatnonzero(np.isfinite(dist))
         j = j[found]
         new = np.unique(j[~self._fitted[j]])

@@ -102,7 +102,9 @@ class OrganizedCloud:
         dist, j = self.tree.query(query, 1, max_distance_m)
         found = np.flatnonzero(np.isfinite(dist))
         j = j[found]
-        new = np.unique(j[~self._fitted[j]])
+        asked = np.zeros(self.cells.size, dtype=bool)
+        asked[j[~self._fitted[j]]] = True
+        new = np.flatnonzero(asked)
         if new.size:
             assert self.grid is not None  # a frozen cloud has every cell fitted
             if self._moments is None:
@@ -115,16 +117,24 @@ class OrganizedCloud:
         return Geometry(found[good], self.points[j[good]], self._normals[j[good]])
 
 
+_SECOND_MOMENTS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+"""Axes of the second moments xx, xy, xz, yy, yz, zz, in the moment table's order."""
+
+
 def _summed_moments(grid: FloatArray) -> FloatArray:
     """Summed-area table ``(scans + 1, beams + 1, 10)`` of [1, x, y, z, xx, xy, xz, yy, yz, zz]
     over the valid cells, relative to the grid's mean point (for numerical headroom)."""
     valid = np.all(np.isfinite(grid), axis=2)
     origin = grid[valid].mean(axis=0) if valid.any() else np.zeros(3)
     p = np.where(valid[..., None], grid - origin, 0.0)
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    m = np.stack([valid.astype(np.float64), x, y, z, x * x, x * y, x * z, y * y, y * z, z * z], -1)
-    table = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1, m.shape[2]))
-    table[1:, 1:] = m.cumsum(axis=0).cumsum(axis=1)
+    table = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1, 10))
+    m = table[1:, 1:]  # the moments, then summed in place
+    m[..., 0] = valid
+    m[..., 1:4] = p
+    for k, (i, j) in enumerate(_SECOND_MOMENTS, start=4):
+        np.multiply(p[..., i], p[..., j], out=m[..., k])
+    np.cumsum(m, axis=0, out=m)
+    np.cumsum(m, axis=1, out=m)
     return table
 
 
@@ -142,7 +152,7 @@ def _window_planes(total: FloatArray) -> tuple[FloatArray, FloatArray]:
     mean = total[:, 1:4] * inv_n[:, None]
     second = total[:, 4:10] * inv_n[:, None]
     cov = np.empty((total.shape[0], 3, 3))
-    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+    for k, (i, j) in enumerate(_SECOND_MOMENTS):
         cov[:, i, j] = cov[:, j, i] = second[:, k] - mean[:, i] * mean[:, j]
     return eigen_smallest(cov)
 

@@ -2,13 +2,14 @@
 :class:`LidarOdometry` as ``tam process``, fed message by message.
 
 :meth:`LivePipeline.feed` runs in the flight loop and never waits on odometry: each RO sample
-becomes a corrected pose at once (the latest correction applied to RO, as
-``LidarOdometry.corrected_poses`` does past the last sweep), while scans, encoder and RO samples
-(and, until the first sweep is re-deskewed, the IMU's gyro) go through one bounded queue to a
-single worker thread that assembles and matches sweeps.
+becomes a corrected pose at once (the latest correction applied to RO with its heading blended
+as last blended, as ``LidarOdometry.corrected_poses`` does past the last sweep), while scans,
+encoder, RO and gyro samples go through one bounded queue to a single worker thread that
+assembles and matches sweeps.
 
 After each sweep the worker also hands ``on_path`` the final corrected poses of the knot
-interval that sweep settled (:class:`RefinedPath`: ``correction.corrections_at(t) @ RO(t)`` from
+interval that sweep settled (:class:`RefinedPath`: ``correction.corrections_at(t) @ RO(t)``, RO
+with its heading blended with the gyro's, from
 the previous knot to this one, as ``LidarOdometry.corrected_poses`` gives them offline), which
 replace the extrapolated poses streamed for that interval.
 
@@ -32,6 +33,7 @@ from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
 from agent.live.cloud import SWEEP_VOXEL_M
 from agent.odometry.config import TamConfig
+from agent.odometry.heading_blend import rotated_about_z
 from agent.odometry.motion_model import SweepCorrection
 from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
 from shared import conversions as conv
@@ -214,7 +216,7 @@ class LivePipeline:
             stamp = msg.header.stamp.to_ns()
             self._enqueue(Scan(stamp, ranges, period_ns) if period_ns else Scan(stamp, ranges))
         elif topic == TOPIC_IMU and isinstance(msg, msgs.Imu):
-            if self._odometry.wants_gyro:  # only the bootstrap uses it
+            if self._odometry.wants_gyro:  # the heading blend, and the bootstrap
                 w = msg.angular_velocity
                 self._enqueue(_Gyro(msg.header.stamp.to_ns(), (w.x, w.y, w.z)))
         elif topic == TOPIC_JOINT_STATES and isinstance(msg, msgs.JointState):
@@ -241,11 +243,13 @@ class LivePipeline:
     def corrected(
         self, stamp_ns: int, T_odom_base_ro: FloatArray, twist: msgs.Twist
     ) -> PoseEstimate:
-        """The latest correction applied to the RO pose at ``stamp_ns``."""
+        """The latest correction applied to the RO pose at ``stamp_ns`` (its heading blended
+        with the gyro's as the odometry's last blended pose was)."""
         correction = self._correction
         T = T_odom_base_ro
         if correction is not None:
-            T = correction.corrections_at(stamp_ns)[0] @ T_odom_base_ro
+            yaw = np.array([self._odometry.heading.latest_rad])
+            T = correction.corrections_at(stamp_ns)[0] @ rotated_about_z(T[None], yaw)[0]
         lin, ang = twist.linear, twist.angular
         return PoseEstimate(
             stamp_ns, T, np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z])
@@ -337,6 +341,7 @@ class LivePipeline:
             oldest = self._pending[0].t0_ns if self._pending else self._odometry.ro.last_ns
             self._odometry.ro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
             self._odometry.gyro.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
+            self._odometry.heading.drop_before(oldest - round(RO_KEEP_S * NS_PER_S))
 
     def _process(self, sweep: Sweep) -> None:
         if self._odometry.seeds_badly(sweep):
@@ -362,6 +367,6 @@ class LivePipeline:
 
     def refined_path(self, correction: SweepCorrection) -> RefinedPath:
         """The final poses over ``correction``'s knot interval (worker thread: reads RO)."""
-        ro = self._odometry.ro
-        stamps = path_stamps(ro.stamps_ns, correction.t0_ns, correction.t1_ns)
-        return RefinedPath(stamps, correction.corrections_at(stamps) @ ro.at(stamps))
+        stamps = path_stamps(self._odometry.ro.stamps_ns, correction.t0_ns, correction.t1_ns)
+        T_ro = self._odometry.heading.at(stamps)  # RO as the odometry uses it
+        return RefinedPath(stamps, correction.corrections_at(stamps) @ T_ro)

@@ -96,6 +96,21 @@ class MatchingConfig(_Section):
         "the gyro (its bias fitted to the sweeps after it), not from their mean rate: RO's "
         "heading wanders within that second and the frame keeps it",
     )
+    gyro_heading_weight: float = Field(
+        0.75,
+        ge=0.0,
+        le=1.0,
+        description="with /imu/data, the gyro's share of RO's heading within seconds (0: RO's "
+        "alone): RO's yaw walks and bends each sweep by ~0.015°, which a correction linear "
+        "between knots cannot follow; 0.75 weighs the two walks by the other's variance "
+        "(the simulated FC 0.02°/√s, its gyro 0.0115°/√s)",
+    )
+    gyro_heading_highpass_s: float = Field(
+        10.0,
+        gt=0.0,
+        description="time constant (s) of the high-pass that keeps only the fast part of the "
+        "gyro's heading: its bias and slow drift stay out",
+    )
     min_first_sweep_fraction: float = Field(
         0.5,
         ge=0.0,

@@ -47,6 +47,16 @@ class GyroTrack:
         self._t_ns = np.concatenate([self._t_ns, t[increasing]])
         self._rate = np.concatenate([self._rate, w[increasing]])
 
+    @property
+    def last_ns(self) -> int:
+        return int(self._t_ns[-1])
+
+    def samples(self, t0_ns: int, t1_ns: int) -> tuple[IntArray, FloatArray]:
+        """Stamps and rates from the sample holding at ``t0_ns`` (if any) up to ``t1_ns``."""
+        lo = max(int(np.searchsorted(self._t_ns, t0_ns, side="right")) - 1, 0)
+        hi = int(np.searchsorted(self._t_ns, t1_ns, side="right"))
+        return self._t_ns[lo:hi], self._rate[lo:hi]
+
     def drop_before(self, t_ns: int) -> None:
         """Forget samples older than the one holding at ``t_ns`` (bounded memory live)."""
         cut = max(0, int(np.searchsorted(self._t_ns, t_ns, side="right")) - 1)

@@ -24,6 +24,7 @@ from agent.odometry.config import TamConfig
 from agent.odometry.correspondences import TargetCloud
 from agent.odometry.floor_hindsight import Releveling, floor_sample, relevel, whole_floor_normal
 from agent.odometry.gyro import GyroTrack
+from agent.odometry.heading_blend import HeadingBlend
 from agent.odometry.leveling import (
     FloorPlane,
     fit_floor,
@@ -169,9 +170,25 @@ class LidarOdometry:
     """Each sweep's floor points, for :meth:`smooth`'s re-leveling (kept with the graph)."""
     releveling: Releveling | None = None
     """What :meth:`smooth` re-leveled the frame by (None: it did not)."""
+    _heading: HeadingBlend | None = None
 
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
+        if self._heading is None:  # kept by _reset: the blend is anchored at the first sweep
+            m = self.config.matching
+            self._heading = HeadingBlend(
+                self.ro, self.gyro, m.gyro_heading_weight, m.gyro_heading_highpass_s
+            )
+
+    @property
+    def heading(self) -> HeadingBlend:
+        """RO's heading blended with the gyro's (:mod:`agent.odometry.heading_blend`): every
+        RO pose the odometry uses comes through it."""
+        assert self._heading is not None
+        return self._heading
+
+    def _ro_at(self, stamps_ns: npt.ArrayLike) -> FloatArray:
+        return self.heading.at(stamps_ns)
 
     @property
     def C_latest(self) -> FloatArray:
@@ -181,14 +198,20 @@ class LidarOdometry:
 
     @property
     def wants_gyro(self) -> bool:
-        """Whether gyro samples are still of use (until the first sweep's re-deskew)."""
-        return self.config.matching.first_sweep_gyro and (
-            not self.corrections or bool(self._bootstrap)
+        """Whether gyro samples are of use: throughout for the heading blend, else until the
+        first sweep's re-deskew."""
+        return self.heading.enabled or (
+            self.config.matching.first_sweep_gyro
+            and (not self.corrections or bool(self._bootstrap))
         )
 
     def ready_for(self, sweep: Sweep) -> bool:
         """RO must cover the sweep's last beam before it can be processed."""
-        return len(self.ro) >= 2 and self.ro.last_ns >= sweep.t1_ns
+        return (
+            len(self.ro) >= 2
+            and self.ro.last_ns >= sweep.t1_ns
+            and self.heading.covers(sweep.t1_ns)
+        )
 
     def seeds_badly(self, sweep: Sweep) -> bool:
         """A first sweep covering less than ``matching.min_first_sweep_fraction`` of a half turn
@@ -278,8 +301,8 @@ class LidarOdometry:
         a, b = later[0], later[-1]
         if not self.gyro.covers(first.t0_ns, b.t1_ns):
             return xi_first
-        R_a = (a.C_end @ self.ro.at(a.t1_ns)[0])[:3, :3]
-        R_b = (b.C_end @ self.ro.at(b.t1_ns)[0])[:3, :3]
+        R_a = (a.C_end @ self._ro_at(a.t1_ns)[0])[:3, :3]
+        R_b = (b.C_end @ self._ro_at(b.t1_ns)[0])[:3, :3]
         bias = self.gyro.bias(R_a, R_b, a.t1_ns, b.t1_ns)
         if bias is None:
             logger.warning("the gyro disagrees with the odometry: first sweep's rate kept")
@@ -287,10 +310,10 @@ class LidarOdometry:
         C0 = first.C_start[:3, :3]
         R_knot = (
             C0
-            @ self.ro.at(first.t0_ns)[0][:3, :3]
+            @ self._ro_at(first.t0_ns)[0][:3, :3]
             @ self.gyro.rotation(first.t0_ns, first.t1_ns, bias)
         )
-        D = R_knot @ self.ro.at(first.t1_ns)[0][:3, :3].T @ C0.T
+        D = R_knot @ self._ro_at(first.t1_ns)[0][:3, :3].T @ C0.T
         yaw = float(Rotation.from_matrix(D).as_rotvec()[2])
         if abs(yaw - xi_first[2]) > 3 * self.config.matching.prior_sigma_rad:
             logger.warning("the gyro's yaw over the first sweep is implausible: not used")
@@ -314,6 +337,7 @@ class LidarOdometry:
         cfg = self.config
         feats = _features(sweep, cfg)
         if not self.corrections and self._C_initial is None:
+            self.heading.start(sweep.t0_ns)  # the frame's anchor: the blend's offset is 0 there
             self._C_initial = self._initial_correction(sweep)
         C_start = self.C_latest
         # The correction is estimated at a knot in the middle of the sweep, where every direction
@@ -321,11 +345,11 @@ class LidarOdometry:
         t_knot = (sweep.t0_ns + sweep.t1_ns) // 2
         t_prev = self.corrections[-1].t1_ns if self.corrections else sweep.t0_ns
         span = max(t_knot - t_prev, 1)
-        T_pred_knot = C_start @ self.ro.at(t_knot)[0]
+        T_pred_knot = C_start @ self._ro_at(t_knot)[0]
         pivot = T_pred_knot[:3, 3].copy()
         pts = sweep.points_base.reshape(-1, 3)
         times = (sweep.beam_dt_ns + sweep.t0_ns).reshape(-1)
-        predicted = SweepPoses(sweep, lambda t: C_start @ self.ro.at(t))
+        predicted = SweepPoses(sweep, lambda t: C_start @ self._ro_at(t))
 
         def sources(index: IntArray) -> SourcePoints:
             q = predicted.transform(index, pts[index]) - pivot
@@ -366,7 +390,7 @@ class LidarOdometry:
 
         still = False
         if self.corrections:
-            T_start = C_start @ self.ro.at(t_prev)[0]
+            T_start = C_start @ self._ro_at(t_prev)[0]
             delta = np.linalg.inv(T_start) @ correction_matrix(xi, pivot) @ T_pred_knot
             moved_m = float(np.linalg.norm(delta[:3, 3]))
             turned = float(np.linalg.norm(Rotation.from_matrix(delta[:3, :3]).as_rotvec()))
@@ -386,7 +410,7 @@ class LidarOdometry:
         if self._keeps_graph and result is not None:
             self._graph.extend(self._factors(node, frames, result, xi, still))
 
-        corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self.ro.at(t))
+        corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self._ro_at(t))
         corners_odom = corrected.transform(feats.corner, pts[feats.corner])
         grid_odom = corrected.transform_grid(
             sweep.points_base, np.isfinite(sweep.ranges_m), beam_stride=TARGET_BEAM_STRIDE
@@ -396,7 +420,7 @@ class LidarOdometry:
             valid = np.flatnonzero(np.isfinite(sweep.ranges_m))
             cells = valid[voxel_first_indices(pts[valid], self.cloud_voxel_m)]
             cloud_odom = corrected.transform(cells, pts[cells])
-        T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self.ro.at(sweep.t1_ns)[0]
+        T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self._ro_at(sweep.t1_ns)[0]
         searching = 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps
         if self._floor is None and (searching or xi_forced is not None):
             self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
@@ -507,7 +531,7 @@ class LidarOdometry:
         if normal is None:
             return corrections
         first = corrections[0]
-        anchor = (first.C_start @ self.ro.at(first.t0_ns)[0])[:3, 3]
+        anchor = (first.C_start @ self._ro_at(first.t0_ns)[0])[:3, 3]
         out = relevel(corrections, normal, anchor)
         if out is None:
             return corrections
@@ -523,8 +547,8 @@ class LidarOdometry:
             return np.eye(4)
         pts = sweep.points_base.reshape(-1, 3)
         valid = np.flatnonzero(np.isfinite(sweep.ranges_m).reshape(-1))
-        points_odom = SweepPoses(sweep, self.ro.at).transform(valid, pts[valid])
-        T_mid = self.ro.at((sweep.t0_ns + sweep.t1_ns) // 2)[0]
+        points_odom = SweepPoses(sweep, self._ro_at).transform(valid, pts[valid])
+        T_mid = self._ro_at((sweep.t0_ns + sweep.t1_ns) // 2)[0]
         drone_xyz = T_mid[:3, 3]
         floor = fit_floor(points_odom, drone_xyz, cfg)
         if floor is None:
@@ -566,7 +590,7 @@ class LidarOdometry:
         """Corrected ``T_odom_base`` at RO-covered times: within a processed sweep its own motion
         model, after it the latest correction applied to RO (poses at RO's rate)."""
         t = np.atleast_1d(np.asarray(stamps_ns, dtype=np.int64))
-        T_ro = self.ro.at(t)
+        T_ro = self._ro_at(t)
         out = T_ro.copy()
         if not self.corrections:
             return out

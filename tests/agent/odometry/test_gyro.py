@@ -64,6 +64,12 @@ def test_coverage_needs_both_ends_and_no_gap() -> None:
     assert len(gappy) == stamps.size - 10 + 1  # the stale and the NaN sample are refused
 
 
+GYRO_OFF = TamConfig.model_validate(
+    {"matching": {"first_sweep_gyro": False, "gyro_heading_weight": 0.0}}
+)
+"""Neither the first sweep's yaw nor the heading blend from the gyro."""
+
+
 @pytest.fixture(scope="module")
 def seed10(tmp_path_factory: pytest.TempPathFactory) -> RawLogData:
     """A seed whose flight controller's heading wanders most in the first second."""
@@ -99,9 +105,8 @@ def test_without_an_imu_the_later_sweeps_rate_is_used(seed10: RawLogData) -> Non
     no_imu = RawLogData(**{**{f: getattr(seed10, f) for f in RawLogData.__slots__},
                            "imu_stamps_ns": np.empty(0, np.int64),
                            "gyro_rad_s": np.empty((0, 3))})  # fmt: skip
-    off = TamConfig.model_validate({"matching": {"first_sweep_gyro": False}})
     np.testing.assert_array_equal(
-        process_log(no_imu, TamConfig()).trajectory.T, process_log(seed10, off).trajectory.T
+        process_log(no_imu, TamConfig()).trajectory.T, process_log(seed10, GYRO_OFF).trajectory.T
     )
 
 
@@ -113,8 +118,8 @@ def test_a_gyro_in_another_convention_is_refused(
     gyro = -seed10.gyro_rad_s if garble == "sign" else np.degrees(seed10.gyro_rad_s)
     garbled = RawLogData(**{**{f: getattr(seed10, f) for f in RawLogData.__slots__},
                             "gyro_rad_s": gyro})  # fmt: skip
-    off = TamConfig.model_validate({"matching": {"first_sweep_gyro": False}})
     np.testing.assert_array_equal(
-        process_log(garbled, TamConfig()).trajectory.T, process_log(seed10, off).trajectory.T
+        process_log(garbled, TamConfig()).trajectory.T, process_log(seed10, GYRO_OFF).trajectory.T
     )
     assert "the gyro disagrees with the odometry" in caplog.text
+    assert "the gyro's turn disagrees with RO's" in caplog.text  # the heading blend's check

@@ -31,7 +31,10 @@ import numpy as np
 
 from agent.evaluation.alignment import align_origin, align_se3
 from agent.odometry.config import TamConfig
-from agent.offline.log_data import load_raw_log
+from agent.odometry.gyro import GyroTrack
+from agent.odometry.heading_blend import HeadingBlend, rotated_about_z
+from agent.odometry.pose_track import PoseTrack
+from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import ProcessResult, process_log
 from agent.sim.runner import write_sim_log
 from agent.sim.scenarios import SCENARIOS
@@ -96,10 +99,14 @@ READOUT_NS = 25_000_000
 """A sweep's last scan reaches the agent one scan period after its first beam."""
 
 
-def live_poses(result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray) -> np.ndarray:
-    """The poses the live agent would have published: each RO sample corrected with the latest
-    sweep correction already available then (extrapolated past its knot, as ``LivePipeline``
-    does), a sweep being available once its last scan is in and it has been processed."""
+def live_poses(
+    result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray, data: RawLogData
+) -> np.ndarray:
+    """The poses the live agent would have published: each RO sample, its heading blended with
+    the gyro's as the odometry does, corrected with the latest sweep correction already
+    available then (extrapolated past its knot, as ``LivePipeline`` does), a sweep being
+    available once its last scan is in and it has been processed."""
+    ro_T = blended_ro(data, result, ro_stamps_ns, ro_T)
     knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
     half_sweep = np.diff(knots, prepend=knots[0] - int(np.median(np.diff(knots)))) // 2
     processing = np.array([s.health.processing_ms for s in result.sweeps]) * 1e6
@@ -110,6 +117,20 @@ def live_poses(result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray
         sel = which == k
         out[sel] = result.sweeps[int(k)].correction.corrections_at(ro_stamps_ns[sel]) @ ro_T[sel]
     return out
+
+
+def blended_ro(
+    data: RawLogData, result: ProcessResult, stamps_ns: np.ndarray, T_ro: np.ndarray
+) -> np.ndarray:
+    """RO's poses at ``stamps_ns`` with the odometry's heading blend (started, as there, at the
+    first sweep's first beam)."""
+    ro, gyro = PoseTrack(), GyroTrack()
+    ro.append(data.ro.stamps_ns, data.ro.T)
+    gyro.append(data.imu_stamps_ns, data.gyro_rad_s)
+    m = TamConfig().matching
+    blend = HeadingBlend(ro, gyro, m.gyro_heading_weight, m.gyro_heading_highpass_s)
+    blend.start(result.sweeps[0].correction.t0_ns)
+    return rotated_about_z(T_ro, blend.offset_rad(stamps_ns))
 
 
 def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> list[Row]:
@@ -150,7 +171,7 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     ro_stamps, ro_T = data.ro.stamps_ns[::POSE_DECIMATION], data.ro.T[::POSE_DECIMATION]
     T_tam = result.trajectory.T[::POSE_DECIMATION]
     T_forward = forward.trajectory.T[::POSE_DECIMATION]
-    T_live = live_poses(result, ro_stamps, ro_T)
+    T_live = live_poses(result, ro_stamps, ro_T, data)
     return [
         row(HINDSIGHT, stamps, T_tam),
         row("  same, origin-aligned", stamps, align_origin(T_gt, T_tam)),

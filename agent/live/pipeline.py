@@ -312,6 +312,8 @@ class LivePipeline:
             self._odometry.ro.append(
                 [r.stamp_ns for r in ro], np.stack([r.T_odom_base for r in ro])
             )
+        if ro or gyro:  # keeps the offset that corrected() applies to each new RO pose fresh
+            self._odometry.heading.blend_until(self._odometry.ro.last_ns)
         with self._lock:
             assembler = self._assembler
         if assembler is None:

@@ -97,27 +97,31 @@ class HeadingBlend:
         self._diff_hist = self._diff_hist[cut:]
 
     def at(self, query_ns: npt.ArrayLike) -> FloatArray:
-        """RO's poses ``(M, 4, 4)`` at ``query_ns`` with the offsets applied (interpolated
-        between blended stamps, held past the newest)."""
+        """RO's poses ``(M, 4, 4)`` at ``query_ns`` with the offsets applied."""
         T = self.ro.at(query_ns)
-        start = self._start_ns
-        if start is None:
+        if self._start_ns is None:
             return T
-        q = np.atleast_1d(np.asarray(query_ns, dtype=np.int64))
-        if q.size:
-            self._extend(int(q.max()))
-        if self._t_ns.size == 0:
-            return T
-        yaw = np.interp(q.astype(np.float64), self._t_ns.astype(np.float64), self._offset_rad)
-        yaw = np.where(q < start, 0.0, yaw)
-        return rotated_about_z(T, yaw)
+        return rotated_about_z(T, self.offset_rad(query_ns))
 
-    def _extend(self, until_ns: int) -> None:
+    def offset_rad(self, query_ns: npt.ArrayLike) -> FloatArray:
+        """The yaw offsets at ``query_ns`` (interpolated between blended stamps, held past the
+        newest; 0 before the start)."""
+        q = np.atleast_1d(np.asarray(query_ns, dtype=np.int64))
+        start = self._start_ns
+        if start is None or q.size == 0:
+            return np.zeros(q.size)
+        self.blend_until(int(q.max()))
+        if self._t_ns.size == 0:
+            return np.zeros(q.size)
+        yaw = np.interp(q.astype(np.float64), self._t_ns.astype(np.float64), self._offset_rad)
+        return np.where(q < start, 0.0, yaw)
+
+    def blend_until(self, until_ns: int) -> None:
         """Blend RO's stamps that the gyro now covers, up to the first at or after ``until_ns``
-        (only as far as asked: live and offline then blend in the same steps)."""
-        assert self._start_ns is not None
+        (only as far as asked: the first sweep's stamps are blended in one step, live as
+        offline, so a gyro refused there was never used)."""
         t_ro = self.ro.stamps_ns
-        if t_ro.size == 0 or len(self.gyro) == 0:
+        if self._start_ns is None or t_ro.size == 0 or len(self.gyro) == 0:
             return
         if self._t_ns.size == 0:  # the first blended stamp: the start itself, offset 0
             if t_ro[-1] < self._start_ns:

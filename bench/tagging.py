@@ -32,7 +32,7 @@ import numpy as np
 from agent.evaluation.alignment import align_origin, align_se3
 from agent.odometry.config import TamConfig
 from agent.odometry.gyro import GyroTrack
-from agent.odometry.heading_blend import HeadingBlend, rotated_about_z
+from agent.odometry.heading_blend import HeadingBlend
 from agent.odometry.pose_track import PoseTrack
 from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import ProcessResult, process_log
@@ -102,35 +102,39 @@ READOUT_NS = 25_000_000
 def live_poses(
     result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray, data: RawLogData
 ) -> np.ndarray:
-    """The poses the live agent would have published: each RO sample, its heading blended with
-    the gyro's as the odometry does, corrected with the latest sweep correction already
-    available then (extrapolated past its knot, as ``LivePipeline`` does), a sweep being
-    available once its last scan is in and it has been processed."""
-    ro_T = blended_ro(data, result, ro_stamps_ns, ro_T)
+    """The poses the live agent would have published: each RO sample corrected with the latest
+    sweep correction already available then (extrapolated past its knot, as ``LivePipeline``
+    does), a sweep being available once its last scan is in and it has been processed, and the
+    odometry's heading blend held as it was at that sweep's end (``latest_transform``)."""
     knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
     half_sweep = np.diff(knots, prepend=knots[0] - int(np.median(np.diff(knots)))) // 2
     processing = np.array([s.health.processing_ms for s in result.sweeps]) * 1e6
     ready = knots + half_sweep + READOUT_NS + processing.astype(np.int64)
     which = np.searchsorted(ready, ro_stamps_ns, side="right") - 1
+    blend = heading_blend(data, result)
     out = ro_T.copy()
     for k in np.unique(which[which >= 0]):
         sel = which == k
-        out[sel] = result.sweeps[int(k)].correction.corrections_at(ro_stamps_ns[sel]) @ ro_T[sel]
+        sweep_end = knots[k] + half_sweep[k]  # the newest stamp the sweep blended
+        t_ref = data.ro.stamps_ns[
+            min(np.searchsorted(data.ro.stamps_ns, sweep_end), len(data.ro) - 1)
+        ]
+        G = blend.at([t_ref])[0] @ np.linalg.inv(blend.ro.at([t_ref])[0])
+        correction = result.sweeps[int(k)].correction
+        out[sel] = correction.corrections_at(ro_stamps_ns[sel]) @ (G @ ro_T[sel])
     return out
 
 
-def blended_ro(
-    data: RawLogData, result: ProcessResult, stamps_ns: np.ndarray, T_ro: np.ndarray
-) -> np.ndarray:
-    """RO's poses at ``stamps_ns`` with the odometry's heading blend (started, as there, at the
-    first sweep's first beam)."""
+def heading_blend(data: RawLogData, result: ProcessResult) -> HeadingBlend:
+    """The odometry's heading blend over the log (started, as there, at the first sweep's first
+    beam)."""
     ro, gyro = PoseTrack(), GyroTrack()
     ro.append(data.ro.stamps_ns, data.ro.T)
     gyro.append(data.imu_stamps_ns, data.gyro_rad_s)
     m = TamConfig().matching
     blend = HeadingBlend(ro, gyro, m.gyro_heading_weight, m.gyro_heading_highpass_s)
     blend.start(result.sweeps[0].correction.t0_ns)
-    return rotated_about_z(T_ro, blend.offset_rad(stamps_ns))
+    return blend
 
 
 def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> list[Row]:

@@ -33,7 +33,6 @@ from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
 from agent.live.cloud import SWEEP_VOXEL_M
 from agent.odometry.config import TamConfig
-from agent.odometry.heading_blend import rotated_about_z
 from agent.odometry.motion_model import SweepCorrection
 from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
 from shared import conversions as conv
@@ -52,7 +51,7 @@ IntArray = npt.NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
 WORK_QUEUE_SIZE = 4000
-"""Items (scans, encoder and RO samples, ~300/s) the worker may lag behind: ~13 s."""
+"""Items (scans, encoder, RO and gyro samples, ~400/s) the worker may lag behind: ~10 s."""
 RO_KEEP_S = 10.0
 """RO history kept by the worker before the oldest unprocessed sweep."""
 MAX_PENDING_SWEEPS = 3
@@ -191,6 +190,8 @@ class LivePipeline:
         self._stopping = threading.Event()
         self._lock = threading.Lock()
         self._correction: SweepCorrection | None = None  # replaced whole: safe to read unlocked
+        self._heading_transform = np.eye(4)
+        """The heading blend held at the last sweep (``HeadingBlend.latest_transform``)."""
         self.latest_health: SweepHealth | None = None
         self.sweeps_processed = 0
         self.sweeps_dropped = 0
@@ -248,8 +249,7 @@ class LivePipeline:
         correction = self._correction
         T = T_odom_base_ro
         if correction is not None:
-            yaw = np.array([self._odometry.heading.latest_rad])
-            T = correction.corrections_at(stamp_ns)[0] @ rotated_about_z(T[None], yaw)[0]
+            T = correction.corrections_at(stamp_ns)[0] @ self._heading_transform @ T
         lin, ang = twist.linear, twist.angular
         return PoseEstimate(
             stamp_ns, T, np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z])
@@ -312,8 +312,6 @@ class LivePipeline:
             self._odometry.ro.append(
                 [r.stamp_ns for r in ro], np.stack([r.T_odom_base for r in ro])
             )
-        if ro or gyro:  # keeps the offset that corrected() applies to each new RO pose fresh
-            self._odometry.heading.blend_until(self._odometry.ro.last_ns)
         with self._lock:
             assembler = self._assembler
         if assembler is None:
@@ -353,6 +351,7 @@ class LivePipeline:
             )
             return
         result = self._odometry.process(sweep)
+        self._heading_transform = self._odometry.heading.latest_transform
         self._correction = result.correction
         self.latest_health = result.health
         self.sweeps_processed += 1

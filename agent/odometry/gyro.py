@@ -51,10 +51,11 @@ class GyroTrack:
     def last_ns(self) -> int:
         return int(self._t_ns[-1])
 
-    def samples(self, t0_ns: int, t1_ns: int) -> tuple[IntArray, FloatArray]:
-        """Stamps and rates from the sample holding at ``t0_ns`` (if any) up to ``t1_ns``."""
+    def samples(self, t0_ns: int, t1_ns: int, after: bool = False) -> tuple[IntArray, FloatArray]:
+        """Stamps and rates from the sample holding at ``t0_ns`` (if any) up to ``t1_ns`` (and
+        with ``after`` the first one after it, if any)."""
         lo = max(int(np.searchsorted(self._t_ns, t0_ns, side="right")) - 1, 0)
-        hi = int(np.searchsorted(self._t_ns, t1_ns, side="right"))
+        hi = int(np.searchsorted(self._t_ns, t1_ns, side="right")) + int(after)
         return self._t_ns[lo:hi], self._rate[lo:hi]
 
     def drop_before(self, t_ns: int) -> None:

@@ -12,8 +12,10 @@ Only the fast part is blended: the offset added to RO's yaw is ``weight · HP(D)
 is the gyro's yaw minus RO's since the first sweep's first beam (both as world-frame rotation
 about z, so the gyro's own tilt drift never enters) and ``HP`` a first-order high-pass
 (``time_constant_s``): the gyro's bias and slow drift are a slow offset that the sweep
-corrections absorb like RO's own bias. Positions stay RO's. Before the first sweep, without a
-gyro, and over gaps in it, the offset holds (no gyro: RO exactly).
+corrections absorb like RO's own bias. The position follows RO's steps turned by the offset,
+so RO's velocity stays where it is in the body frame (left at RO's positions, the turned
+heading moved a sprint sideways: 0.29 m APE without mapping instead of 0.07 m). Before the
+first sweep, without a gyro, and over gaps in it, the offset holds (no gyro: RO exactly).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ class HeadingBlend:
         self._start_ns: int | None = None
         self._t_ns: IntArray = np.empty(0, dtype=np.int64)
         self._offset_rad: FloatArray = np.empty(0)
+        self._shift_m: FloatArray = np.empty((0, 3))  # blended position − RO's, at each stamp
         self._diff_hist: FloatArray = np.empty(0)  # D at each blended stamp (NaN: refused)
         self._diff_rad = 0.0  # D at the last blended stamp
         self._low_rad = 0.0  # its low-pass
@@ -76,6 +79,16 @@ class HeadingBlend:
         """The offset at the newest blended stamp (0 before the start)."""
         return float(self._offset_rad[-1]) if self._offset_rad.size else 0.0
 
+    @property
+    def latest_transform(self) -> FloatArray:
+        """``G = blended · RO⁻¹`` at the newest blended stamp (identity before the start):
+        ``G @ T_ro`` carries RO's motion since then over with the offset held there."""
+        if self._t_ns.size == 0:
+            return np.eye(4)
+        t = self._t_ns[-1:]
+        T_ro = self.ro.at(t)
+        return np.asarray(self.at(t)[0] @ np.linalg.inv(T_ro[0]))
+
     def start(self, t_ns: int) -> None:
         """Blend from ``t_ns`` on (the first sweep's first beam: the frame's anchor, where the
         offset is 0). Later calls do nothing."""
@@ -94,27 +107,39 @@ class HeadingBlend:
         """Forget offsets older than the one bracketing ``t_ns`` (bounded memory live)."""
         cut = max(0, int(np.searchsorted(self._t_ns, t_ns)) - 1)
         self._t_ns, self._offset_rad = self._t_ns[cut:], self._offset_rad[cut:]
+        self._shift_m = self._shift_m[cut:]
         self._diff_hist = self._diff_hist[cut:]
 
     def at(self, query_ns: npt.ArrayLike) -> FloatArray:
-        """RO's poses ``(M, 4, 4)`` at ``query_ns`` with the offsets applied."""
+        """RO's poses ``(M, 4, 4)`` at ``query_ns`` with the offsets applied: the orientation
+        turned by the offset, the position moved along RO's motion turned the same way (the
+        velocity stays where RO has it in the body frame)."""
         T = self.ro.at(query_ns)
         if self._start_ns is None:
             return T
-        return rotated_about_z(T, self.offset_rad(query_ns))
+        yaw, shift = self._blended(np.atleast_1d(np.asarray(query_ns, dtype=np.int64)))
+        out = rotated_about_z(T, yaw)
+        out[:, :3, 3] += shift
+        return out
 
     def offset_rad(self, query_ns: npt.ArrayLike) -> FloatArray:
         """The yaw offsets at ``query_ns`` (interpolated between blended stamps, held past the
         newest; 0 before the start)."""
-        q = np.atleast_1d(np.asarray(query_ns, dtype=np.int64))
+        return self._blended(np.atleast_1d(np.asarray(query_ns, dtype=np.int64)))[0]
+
+    def _blended(self, q: IntArray) -> tuple[FloatArray, FloatArray]:
+        """Yaw offsets and position shifts ``(M, 3)`` at ``q``."""
         start = self._start_ns
         if start is None or q.size == 0:
-            return np.zeros(q.size)
+            return np.zeros(q.size), np.zeros((q.size, 3))
         self.blend_until(int(q.max()))
         if self._t_ns.size == 0:
-            return np.zeros(q.size)
-        yaw = np.interp(q.astype(np.float64), self._t_ns.astype(np.float64), self._offset_rad)
-        return np.where(q < start, 0.0, yaw)
+            return np.zeros(q.size), np.zeros((q.size, 3))
+        t = self._t_ns.astype(np.float64)
+        qf = q.astype(np.float64)
+        yaw = np.where(q < start, 0.0, np.interp(qf, t, self._offset_rad))
+        shift = np.stack([np.interp(qf, t, self._shift_m[:, k]) for k in range(3)], axis=1)
+        return yaw, np.where((q < start)[:, None], 0.0, shift)
 
     def blend_until(self, until_ns: int) -> None:
         """Blend RO's stamps that the gyro now covers, up to the first at or after ``until_ns``
@@ -128,6 +153,7 @@ class HeadingBlend:
                 return
             self._t_ns = np.array([self._start_ns], dtype=np.int64)
             self._offset_rad = np.zeros(1)
+            self._shift_m = np.zeros((1, 3))
             self._diff_hist = np.zeros(1)
         last = int(self._t_ns[-1])
         asked = int(t_ro[min(int(np.searchsorted(t_ro, until_ns)), t_ro.size - 1)])
@@ -179,6 +205,13 @@ class HeadingBlend:
         self._append(t_ns, np.full(t_ns.size, self.latest_rad), np.full(t_ns.size, np.nan))
 
     def _append(self, t_ns: IntArray, offsets: FloatArray, diff: FloatArray) -> None:
+        """New blended stamps; their positions follow RO's steps turned by the offset (mean of
+        the step's two ends)."""
+        x_ro = self.ro.at(np.concatenate([self._t_ns[-1:], t_ns]))[:, :3, 3]
+        o = np.concatenate([self._offset_rad[-1:], offsets])
+        steps = rotated_vectors_about_z(np.diff(x_ro, axis=0), 0.5 * (o[1:] + o[:-1]))
+        x_blend = x_ro[0] + self._shift_m[-1] + np.cumsum(steps, axis=0)
+        self._shift_m = np.concatenate([self._shift_m, x_blend - x_ro[1:]])
         self._t_ns = np.concatenate([self._t_ns, t_ns])
         self._offset_rad = np.concatenate([self._offset_rad, offsets])
         self._diff_hist = np.concatenate([self._diff_hist, diff])
@@ -197,21 +230,23 @@ class HeadingBlend:
         return np.where(window >= MIN_CHECK_WINDOW_NS, rate, 0.0)
 
     def _gyro_world_yaw_steps(self, edges: IntArray) -> FloatArray:
-        """The gyro's turn about odom z over each interval of ``edges`` (NaN where its sample is
-        older than :data:`MAX_GYRO_GAP_NS`): each sample's rate held until the next, turned
-        into odom with RO's orientation."""
-        t_g, rate = self.gyro.samples(int(edges[0]), int(edges[-1]))
-        if t_g.size == 0:
+        """The gyro's turn about odom z over each interval of ``edges`` (NaN over a gap of more
+        than :data:`MAX_GYRO_GAP_NS` between samples): the rate, turned into odom with RO's
+        orientation, linear between samples (trapezoids: holding each sample's rate until the
+        next lags the turn by half a sample, ~0.1° over a sprint's change of yaw rate)."""
+        t_g, rate = self.gyro.samples(int(edges[0]), int(edges[-1]), after=True)
+        if t_g.size < 2 or t_g[0] > edges[0] or t_g[-1] < edges[-1]:
             return np.full(edges.size - 1, np.nan)
-        cuts = np.unique(np.concatenate([edges, t_g[(t_g > edges[0]) & (t_g < edges[-1])]]))
-        held = np.searchsorted(t_g, cuts[:-1], side="right") - 1
-        R = self.ro.at(cuts[:-1])[:, :3, :3]
-        z_rate = np.einsum("nj,nj->n", R[:, 2, :], rate[np.maximum(held, 0)])
-        stale = (held < 0) | (cuts[1:] - t_g[np.maximum(held, 0)] > MAX_GYRO_GAP_NS)
-        turn = np.concatenate([[0.0], np.cumsum(np.where(stale, 0.0, z_rate) * np.diff(cuts))])
-        stale_cuts = np.concatenate([[0], np.cumsum(stale)])
-        at = np.searchsorted(cuts, edges)
-        return np.where(np.diff(stale_cuts[at]) > 0, np.nan, np.diff(turn[at]) * 1e-9)
+        z = np.einsum("nj,nj->n", self.ro.at(t_g)[:, 2, :3], rate)  # odom z of R·ω
+        dt = np.diff(t_g).astype(np.float64)
+        turn_at_samples = np.concatenate([[0.0], np.cumsum((z[:-1] + z[1:]) * 0.5 * dt)])
+        k = np.clip(np.searchsorted(t_g, edges, side="right") - 1, 0, t_g.size - 2)
+        tau = (edges - t_g[k]).astype(np.float64)
+        slope = (z[k + 1] - z[k]) / dt[k]
+        turn = turn_at_samples[k] + z[k] * tau + 0.5 * slope * tau**2
+        gaps = np.concatenate([[0], np.cumsum(dt > MAX_GYRO_GAP_NS)])
+        crossed = gaps[np.minimum(k + 1, t_g.size - 1)][1:] - gaps[k][:-1]
+        return np.where(crossed > 0, np.nan, np.diff(turn) * 1e-9)
 
 
 def _world_yaw_steps(R: FloatArray) -> FloatArray:
@@ -229,3 +264,9 @@ def rotated_about_z(T: FloatArray, yaw_rad: FloatArray) -> FloatArray:
     out = T.copy()
     out[:, :3, :3] = Rz @ T[:, :3, :3]
     return out
+
+
+def rotated_vectors_about_z(v: FloatArray, yaw_rad: FloatArray) -> FloatArray:
+    """Vectors ``v (M, 3)`` turned by ``yaw_rad`` about odom z."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=1)

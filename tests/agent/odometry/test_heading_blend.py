@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from agent.odometry.gyro import GyroTrack
-from agent.odometry.heading_blend import GYRO_WAIT_NS, MAX_GYRO_GAP_NS, HeadingBlend
+from agent.odometry.heading_blend import GYRO_WAIT_NS, HeadingBlend
 from agent.odometry.pose_track import PoseTrack
 
 RATE_HZ = 100
@@ -71,15 +71,20 @@ def test_the_heading_bends_half_as_much_within_a_sweep_as_ro_s() -> None:
     assert abs(drift) < WEIGHT * 5e-4 * TIME_CONSTANT_S * 1.5
 
 
-def test_positions_stay_ro_s_and_the_offset_is_zero_at_and_before_the_start() -> None:
+def test_the_offset_is_zero_up_to_the_start_and_ro_s_motion_turns_with_it() -> None:
+    """The position follows RO's steps turned by the offset: the velocity stays where RO has it
+    in the body frame (a turned orientation over RO's positions would move the drone sideways
+    in its own frame: 0.2 m APE instead of 0.07 m on a sprint without mapping)."""
     t_ns, _, T, rates = _flight(20.0)
     blend = _blend(t_ns, T, rates)
-    start = int(t_ns[500])
-    blend.start(start)
+    blend.start(int(t_ns[500]))
     out, ro = blend.at(t_ns), blend.ro.at(t_ns)
-    np.testing.assert_array_equal(out[:, :3, 3], ro[:, :3, 3])
     np.testing.assert_allclose(out[:501], ro[:501], atol=1e-12)
-    assert np.abs(_yaw(out[501:]) - _yaw(T[501:])).max() > 1e-5  # it does blend after
+    assert np.abs(_yaw(out[501:]) - _yaw(ro[501:])).max() > 1e-5  # it does blend after
+    body_step = np.einsum("nji,nj->ni", out[501:-1, :3, :3], np.diff(out[501:, :3, 3], axis=0))
+    ro_step = np.einsum("nji,nj->ni", ro[501:-1, :3, :3], np.diff(ro[501:, :3, 3], axis=0))
+    np.testing.assert_allclose(body_step, ro_step, atol=1e-6)
+    assert np.abs(out[501:, :2, 3] - ro[501:, :2, 3]).max() > 1e-4  # so the positions move
 
 
 @pytest.mark.parametrize("rates, weight", [(None, WEIGHT), ("gyro", 0.0)])
@@ -122,8 +127,9 @@ def test_a_gyro_at_its_own_rate_and_stamps_integrates_the_same_turn() -> None:
 
 
 def test_over_a_gap_in_the_gyro_the_offset_holds() -> None:
-    """2 s without the gyro, its last sample before them reading 1°/s too little: held past
-    :data:`MAX_GYRO_GAP_NS`, that rate would keep turning the heading away from RO's."""
+    """2 s without the gyro, its last sample before them reading 1°/s too little: carried over
+    the gap (held, or interpolated to the next sample), that rate would turn the heading away
+    from RO's by 0.75 × 1°/s × 2 s."""
     t_ns, _, T, rates = _flight(20.0)
     keep = np.ones(t_ns.size, dtype=bool)
     keep[800:1000] = False
@@ -135,12 +141,9 @@ def test_over_a_gap_in_the_gyro_the_offset_holds() -> None:
     blend = HeadingBlend(ro, gyro, WEIGHT, TIME_CONSTANT_S)
     blend.start(int(t_ns[0]))
     offset = _yaw(blend.at(t_ns)) - _yaw(T)
-    held = 799 + MAX_GYRO_GAP_NS // 10_000_000
-    assert not blend.refused
+    assert not blend.refused and np.all(np.isfinite(offset))
     step_if_integrated = WEIGHT * error_rad_s * DT_S
-    assert np.abs(np.diff(offset[held:1000])).max() < 0.15 * step_if_integrated
-    used = offset[held] - offset[799]  # the 50 ms it is still trusted
-    assert used == pytest.approx(-WEIGHT * error_rad_s * 0.05, rel=0.3)
+    assert np.abs(np.diff(offset[799:1000])).max() < 0.15 * step_if_integrated
     assert np.abs(np.diff(offset[1001:])).max() < 1e-3  # blending again after it
 
 
@@ -151,7 +154,7 @@ def test_a_gyro_in_another_convention_is_refused_before_it_is_used(
     t_ns, _, T, rates = _flight(10.0)
     blend = _blend(t_ns, T, -rates if garble == "sign" else np.degrees(rates))
     blend.start(int(t_ns[0]))
-    np.testing.assert_array_equal(blend.at(t_ns), blend.ro.at(t_ns))
+    np.testing.assert_allclose(blend.at(t_ns), blend.ro.at(t_ns), atol=1e-9)
     assert blend.refused and not blend.enabled and blend.covers(int(t_ns[-1]) + 10**9)
     assert "the gyro's turn disagrees with RO's" in caplog.text
 
@@ -184,3 +187,23 @@ def test_sweeps_wait_for_the_gyro_but_not_for_a_lost_one() -> None:
     more = t_ns <= lost_after + 10_000_000
     ro.append(t_ns[more], T[more])
     assert blend.covers(int(t_ns[220]))  # the gyro has been silent too long: go on without
+
+
+def test_a_changing_turn_rate_is_integrated_without_lag() -> None:
+    """A noiseless gyro while the yaw rate ramps up (a sprint's turn): integrated linearly
+    between samples it agrees with RO's exact heading; holding each rate until the next sample
+    would lag it by half a sample, 5 mrad after 2 s at 1 rad/s²."""
+    n = 300
+    t_s = np.arange(n) * DT_S
+    yaw = 0.5 * np.minimum(t_s, 2.0) ** 2 + 2.0 * np.maximum(t_s - 2.0, 0.0)
+    t_ns = T0_NS + np.arange(n, dtype=np.int64) * 10_000_000
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = Rotation.from_euler("z", yaw[:, None]).as_matrix()
+    rate = np.minimum(t_s, 2.0)
+    ro, gyro = PoseTrack(), GyroTrack()
+    ro.append(t_ns, T)
+    gyro.append(t_ns, np.c_[np.zeros((n, 2)), rate])
+    blend = HeadingBlend(ro, gyro, WEIGHT, TIME_CONSTANT_S)
+    blend.start(int(t_ns[0]))
+    offset = _yaw(blend.at(t_ns)) - _yaw(ro.at(t_ns))
+    assert np.abs(offset).max() < 1e-4

@@ -207,3 +207,24 @@ def test_a_changing_turn_rate_is_integrated_without_lag() -> None:
     blend.start(int(t_ns[0]))
     offset = _yaw(blend.at(t_ns)) - _yaw(ro.at(t_ns))
     assert np.abs(offset).max() < 1e-4
+
+
+def test_the_latest_transform_carries_ro_s_motion_over_with_the_offset_held() -> None:
+    """What /tam/pose applies to RO samples newer than the last sweep: at the newest blended
+    stamp the blended pose itself; after it, RO's motion turned by the offset held there."""
+    t_ns, _, T, rates = _flight(12.0)
+    blend = _blend(t_ns, T, rates)
+    np.testing.assert_array_equal(blend.latest_transform, np.eye(4))  # not started
+    blend.start(int(t_ns[0]))
+    blend.at(t_ns[:800])
+    G = blend.latest_transform
+    last = blend.ro.at(t_ns[799:800])
+    np.testing.assert_allclose(G @ last[0], blend.at(t_ns[799:800])[0], atol=1e-12)
+    o = blend.latest_rad
+    assert abs(o) > 1e-5
+    Rz = Rotation.from_euler("z", o).as_matrix()
+    np.testing.assert_allclose(G[:3, :3], Rz, atol=1e-12)  # a turn about the vertical only
+    later = blend.ro.at(t_ns[900:901])[0]
+    moved = blend.at(t_ns[799:800])[0, :3, 3] + Rz @ (later[:3, 3] - last[0, :3, 3])
+    np.testing.assert_allclose((G @ later)[:3, 3], moved, atol=1e-9)
+    np.testing.assert_allclose((G @ later)[:3, :3], Rz @ later[:3, :3], atol=1e-12)

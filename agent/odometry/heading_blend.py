@@ -135,11 +135,15 @@ class HeadingBlend:
         self.blend_until(int(q.max()))
         if self._t_ns.size == 0:
             return np.zeros(q.size), np.zeros((q.size, 3))
-        t = self._t_ns.astype(np.float64)
-        qf = q.astype(np.float64)
-        yaw = np.where(q < start, 0.0, np.interp(qf, t, self._offset_rad))
-        shift = np.stack([np.interp(qf, t, self._shift_m[:, k]) for k in range(3)], axis=1)
-        return yaw, np.where((q < start)[:, None], 0.0, shift)
+        # only the stamps around the query: the cache spans the flight
+        lo = max(int(np.searchsorted(self._t_ns, q.min())) - 1, 0)
+        hi = int(np.searchsorted(self._t_ns, q.max(), side="right")) + 1
+        t = (self._t_ns[lo:hi] - start).astype(np.float64)
+        qf = (q - start).astype(np.float64)
+        yaw = np.where(q < start, 0.0, np.interp(qf, t, self._offset_rad[lo:hi]))
+        shift = self._shift_m[lo:hi]
+        moved = np.stack([np.interp(qf, t, shift[:, k]) for k in range(3)], axis=1)
+        return yaw, np.where((q < start)[:, None], 0.0, moved)
 
     def blend_until(self, until_ns: int) -> None:
         """Blend RO's stamps that the gyro now covers, up to the first at or after ``until_ns``
@@ -189,16 +193,16 @@ class HeadingBlend:
 
     def _extend_blend(self, new: IntArray, edges: IntArray, diff: FloatArray) -> None:
         """Offsets at ``new`` from ``D`` there (``diff``): a first-order high-pass, one RO
-        stamp at a time."""
-        alpha = np.exp(-np.diff(edges) * 1e-9 / self.time_constant_s)
-        offsets = np.empty(new.size)
-        low = self._low_rad
-        for i in range(new.size):
-            low = alpha[i] * low + (1.0 - alpha[i]) * diff[i]
-            offsets[i] = self.weight * (diff[i] - low)
-        if new.size:
-            self._diff_rad, self._low_rad = float(diff[-1]), low
-        self._append(new, offsets, diff)
+        stamp at a time (on plain floats: ~1 ms for a minute of RO)."""
+        if new.size == 0:
+            return
+        alpha = np.exp(-np.diff(edges) * 1e-9 / self.time_constant_s).tolist()
+        low, low_all = self._low_rad, []
+        for a, d in zip(alpha, diff.tolist(), strict=True):
+            low = a * low + (1.0 - a) * d
+            low_all.append(low)
+        self._diff_rad, self._low_rad = float(diff[-1]), low
+        self._append(new, self.weight * (diff - np.asarray(low_all)), diff)
 
     def _hold(self, t_ns: IntArray) -> None:
         """The newest offset held at ``t_ns`` (the gyro refused)."""

@@ -21,11 +21,17 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from agent.sim.runner import write_sim_log
 
 LOG_S = 60.0
 SEED = 7
 TARGET_S = 5.0
+SAME_TUM = 2e-9
+"""One core's and both cores' TUM files agree to the last printed digit (1e-9): OpenBLAS sums
+the solver's larger matrix products on more threads with two cores, in another order (the
+14th digit), which now and then flips a printed digit."""
 
 
 def _run(raw: Path, out: Path, cores: set[int]) -> float:
@@ -58,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
             for name, cores in (("one core", one), ("all cores", every)):
                 times[name].append(_run(raw, tmp / f"{name[:3]}.tum", cores))
             print(f"repeat {i + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items()))
-        same = (tmp / "one.tum").read_bytes() == (tmp / "all.tum").read_bytes()
+        one_tum, all_tum = (np.loadtxt(tmp / f"{n}.tum") for n in ("one", "all"))
+        differ = float(np.abs(one_tum - all_tum).max()) if one_tum.shape == all_tum.shape else 1.0
+        same = differ <= SAME_TUM
     med = {k: statistics.median(v) for k, v in times.items()}
     rows = [
         f"| {name} | {', '.join(f'{t:.2f}' for t in v)} | {med[name]:.2f} | "
@@ -75,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             *rows,
             "",
             f"All cores / one core: {med['all cores'] / med['one core']:.3f}x. Trajectories "
-            + ("identical." if same else "DIFFER (a bug)."),
+            + (f"the same (largest difference {differ:.0e})." if same else "DIFFER (a bug)."),
             "",
         ]
     )

@@ -163,8 +163,14 @@ class HeadingBlend:
         asked = int(t_ro[min(int(np.searchsorted(t_ro, until_ns)), t_ro.size - 1)])
         reach = min(asked, self.gyro.last_ns)
         new = t_ro[(t_ro > last) & (t_ro <= reach)]
-        if new.size == 0:
-            return
+        if new.size:
+            self._blend(new)
+        if self.gyro.last_ns + GYRO_WAIT_NS < int(t_ro[-1]):  # the gyro is lost: hold
+            self._hold(t_ro[(t_ro > int(self._t_ns[-1])) & (t_ro <= asked)])
+
+    def _blend(self, new: IntArray) -> None:
+        """Offsets at RO's stamps ``new`` (after the newest blended one, the gyro covering)."""
+        last = int(self._t_ns[-1])
         edges = np.concatenate([[last], new])
         if self.refused:
             self._hold(new)

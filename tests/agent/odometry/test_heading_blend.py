@@ -228,3 +228,18 @@ def test_the_latest_transform_carries_ro_s_motion_over_with_the_offset_held() ->
     moved = blend.at(t_ns[799:800])[0, :3, 3] + Rz @ (later[:3, 3] - last[0, :3, 3])
     np.testing.assert_allclose((G @ later)[:3, 3], moved, atol=1e-9)
     np.testing.assert_allclose((G @ later)[:3, :3], Rz @ later[:3, :3], atol=1e-12)
+
+
+def test_once_the_gyro_is_lost_the_offset_holds_and_ro_s_motion_turns_with_it() -> None:
+    t_ns, _, T, rates = _flight(12.0)
+    ro, gyro = PoseTrack(), GyroTrack()
+    ro.append(t_ns, T)
+    gyro.append(t_ns[:600], rates[:600])  # the IMU stops after 6 s, RO goes on
+    blend = HeadingBlend(ro, gyro, WEIGHT, TIME_CONSTANT_S)
+    blend.start(int(t_ns[0]))
+    out = blend.at(t_ns)
+    offset = _yaw(out) - _yaw(ro.at(t_ns))
+    assert abs(offset[599]) > 1e-5 and np.ptp(offset[600:]) < 1e-8
+    body_step = np.einsum("nji,nj->ni", out[600:-1, :3, :3], np.diff(out[600:, :3, 3], axis=0))
+    ro_step = np.einsum("nji,nj->ni", T[600:-1, :3, :3], np.diff(T[600:, :3, 3], axis=0))
+    np.testing.assert_allclose(body_step, ro_step, atol=1e-6)

@@ -119,7 +119,7 @@ def live_poses(
         t_ref = data.ro.stamps_ns[
             min(np.searchsorted(data.ro.stamps_ns, sweep_end), len(data.ro) - 1)
         ]
-        G = blend.at([t_ref])[0] @ np.linalg.inv(blend.ro.at([t_ref])[0])
+        G = blend.transform_at(int(t_ref))
         correction = result.sweeps[int(k)].correction
         out[sel] = correction.corrections_at(ro_stamps_ns[sel]) @ (G @ ro_T[sel])
     return out
@@ -131,8 +131,7 @@ def heading_blend(data: RawLogData, result: ProcessResult) -> HeadingBlend:
     ro, gyro = PoseTrack(), GyroTrack()
     ro.append(data.ro.stamps_ns, data.ro.T)
     gyro.append(data.imu_stamps_ns, data.gyro_rad_s)
-    m = TamConfig().matching
-    blend = HeadingBlend(ro, gyro, m.gyro_heading_weight, m.gyro_heading_highpass_s)
+    blend = HeadingBlend.for_matching(ro, gyro, TamConfig().matching)
     blend.start(result.sweeps[0].correction.t0_ns)
     return blend
 

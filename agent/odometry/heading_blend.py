@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from agent.odometry.config import MatchingConfig
 from agent.odometry.gyro import GyroTrack
 from agent.odometry.pose_track import PoseTrack
 
@@ -50,6 +51,11 @@ separate messages); then the gyro counts as lost and they are final with the off
 class HeadingBlend:
     """Yaw offsets (rad, about odom z) to add to RO's orientation at its own stamps, computed
     causally once RO and the gyro both cover a stamp; :meth:`at` applies them to RO poses."""
+
+    @classmethod
+    def for_matching(cls, ro: PoseTrack, gyro: GyroTrack, matching: MatchingConfig) -> HeadingBlend:
+        """The blend ``matching`` configures (``gyro_heading_weight``, ``…_highpass_s``)."""
+        return cls(ro, gyro, matching.gyro_heading_weight, matching.gyro_heading_highpass_s)
 
     def __init__(
         self, ro: PoseTrack, gyro: GyroTrack, weight: float, time_constant_s: float
@@ -81,13 +87,14 @@ class HeadingBlend:
 
     @property
     def latest_transform(self) -> FloatArray:
-        """``G = blended · RO⁻¹`` at the newest blended stamp (identity before the start):
-        ``G @ T_ro`` carries RO's motion since then over with the offset held there."""
-        if self._t_ns.size == 0:
-            return np.eye(4)
-        t = self._t_ns[-1:]
-        T_ro = self.ro.at(t)
-        return np.asarray(self.at(t)[0] @ np.linalg.inv(T_ro[0]))
+        """:meth:`transform_at` the newest blended stamp (identity before the start)."""
+        return self.transform_at(int(self._t_ns[-1])) if self._t_ns.size else np.eye(4)
+
+    def transform_at(self, t_ns: int) -> FloatArray:
+        """``G = blended · RO⁻¹`` at ``t_ns``: ``G @ T_ro`` carries RO's motion since then over
+        with the offset held there."""
+        t = np.array([t_ns], dtype=np.int64)
+        return np.asarray(self.at(t)[0] @ np.linalg.inv(self.ro.at(t)[0]))
 
     def start(self, t_ns: int) -> None:
         """Blend from ``t_ns`` on (the first sweep's first beam: the frame's anchor, where the
@@ -121,11 +128,6 @@ class HeadingBlend:
         out = rotated_about_z(T, yaw)
         out[:, :3, 3] += shift
         return out
-
-    def offset_rad(self, query_ns: npt.ArrayLike) -> FloatArray:
-        """The yaw offsets at ``query_ns`` (interpolated between blended stamps, held past the
-        newest; 0 before the start)."""
-        return self._blended(np.atleast_1d(np.asarray(query_ns, dtype=np.int64)))[0]
 
     def _blended(self, q: IntArray) -> tuple[FloatArray, FloatArray]:
         """Yaw offsets and position shifts ``(M, 3)`` at ``q``."""

@@ -175,10 +175,7 @@ class LidarOdometry:
     def __post_init__(self) -> None:
         self._map = KeyframeMap(self.config.mapping) if self.config.mapping.enabled else None
         if self._heading is None:  # kept by _reset: the blend is anchored at the first sweep
-            m = self.config.matching
-            self._heading = HeadingBlend(
-                self.ro, self.gyro, m.gyro_heading_weight, m.gyro_heading_highpass_s
-            )
+            self._heading = HeadingBlend.for_matching(self.ro, self.gyro, self.config.matching)
 
     @property
     def heading(self) -> HeadingBlend:

@@ -32,6 +32,7 @@ import numpy.typing as npt
 from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
 from agent.live.cloud import SWEEP_VOXEL_M
+from agent.live.smoothed_paths import SmoothedPaths
 from agent.odometry.config import TamConfig
 from agent.odometry.motion_model import SweepCorrection
 from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
@@ -181,6 +182,10 @@ class LivePipeline:
         self._odometry = LidarOdometry(
             config, keep_all_corrections=False, cloud_voxel_m=cloud_voxel_m
         )
+        self._smoothed = SmoothedPaths()
+        self.smoothing_runs = 0
+        self.smoothing_republished = 0
+        """Paths sent again (runs of intervals a live re-solve moved)."""
         self._assembler: SweepAssembler | None = None
         if T_base_mount is not None:
             self._assembler = SweepAssembler(self._encoder, T_base_mount, config.registration)
@@ -285,6 +290,17 @@ class LivePipeline:
             except queue.Empty:
                 return items
 
+    def process_queued(self) -> None:
+        """Process every queued sample now, on the caller's thread (the worker must not be
+        running): replays a log through the live code path, deterministically (benchmarks)."""
+        if self._thread.is_alive():
+            raise RuntimeError("process_queued while the worker runs")
+        items: list[_Item] = []
+        while not self._queue.empty():
+            items.append(self._queue.get_nowait())
+        if items:
+            self._step(items)
+
     def _work(self) -> None:
         while not self._stopping.is_set():
             items = self._drain()
@@ -360,9 +376,28 @@ class LivePipeline:
         except Exception:
             logger.exception("sweep sink failed")
         try:
+            if result.revised:
+                self._smoothed.restart()
             for revised in result.revised:  # the bootstrap's sweeps, after the re-deskew
                 self.on_path(self.refined_path(revised))
             self.on_path(self.refined_path(result.correction))
+        except Exception:
+            logger.exception("path sink failed")
+        every = self.config.mapping.live_smoothing_sweeps
+        if every and self.sweeps_processed % every == 0:
+            self._republish_smoothed()
+
+    def _republish_smoothed(self) -> None:
+        """Re-solve the newest knots (``LidarOdometry.smooth_recent``) and send the intervals
+        it moved again as ``/tam/path``."""
+        smoothing = self._odometry.smooth_recent()
+        if smoothing is None:
+            return
+        self.smoothing_runs += 1
+        try:
+            for stamps_ns, T_odom_base in self._smoothed.updates(smoothing):
+                self.smoothing_republished += 1
+                self.on_path(RefinedPath(stamps_ns, T_odom_base))
         except Exception:
             logger.exception("path sink failed")
 
@@ -370,4 +405,5 @@ class LivePipeline:
         """The final poses over ``correction``'s knot interval (worker thread: reads RO)."""
         stamps = path_stamps(self._odometry.ro.stamps_ns, correction.t0_ns, correction.t1_ns)
         T_ro = self._odometry.heading.at(stamps)  # RO as the odometry uses it
+        self._smoothed.remember(correction, stamps, T_ro)
         return RefinedPath(stamps, correction.corrections_at(stamps) @ T_ro)

@@ -137,6 +137,19 @@ class MappingConfig(_Section):
         "graph), so a drift the map kept until the loop closed goes back into the sweeps that "
         "let it in",
     )
+    live_smoothing_sweeps: int = Field(
+        5,
+        ge=0,
+        description="live: re-solve the pose graph every this many sweeps and republish the "
+        "poses it moved as /tam/path, so photos are retagged in flight (0: off; the forward "
+        "pass and /tam/pose are unchanged)",
+    )
+    live_smoothing_window: int = Field(
+        180,
+        ge=3,
+        description="live: the newest sweeps each re-solve moves; older ones stay where the "
+        "last re-solve left them (a fixed-lag smoother: 180 sweeps, 3 min)",
+    )
     smoothing_rate_sigma_m: float = Field(
         0.01,
         gt=0.0,

@@ -56,10 +56,16 @@ def twist_transport(from_pivot: FloatArray, to_pivot: FloatArray) -> FloatArray:
     return A
 
 
-def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) -> FloatArray:
-    """Moves ``(N, 6)`` of every knot about its pivot minimising the factors' sum (node
-    ``fixed`` held: the frame's anchor)."""
+def solve(
+    pivots: FloatArray, factors: Sequence[GraphFactor], held: FloatArray | None = None
+) -> FloatArray:
+    """Moves ``(N, 6)`` of every knot about its pivot minimising the factors' sum. The first
+    knot (the frame's anchor) is held still; or, with ``held`` ``(h, 6)``, the first ``h`` knots
+    are held at those moves (a fixed-lag smoother's knots already settled) and only the later
+    ones solved. Factors on held knots only are constants and may be left out."""
     n = len(pivots)
+    held = np.zeros((1, 6)) if held is None else np.asarray(held, dtype=np.float64)
+    h = len(held)
     groups: dict[tuple[int, int], list[GraphFactor]] = {}
     for f in factors:  # batched by shape: (nodes, dimension)
         groups.setdefault((len(f.nodes), f.H.shape[0]), []).append(f)
@@ -70,7 +76,7 @@ def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) ->
         nodes = np.array([f.nodes for f in group], dtype=np.int64)  # (F, T)
         B = np.array([f.blocks for f in group])  # (F, T, d, 6)
         B[nodes == FIXED_TARGET] = 0.0
-        nodes = np.where(nodes == FIXED_TARGET, fixed, nodes)  # zero blocks: no contribution
+        nodes = np.where(nodes == FIXED_TARGET, 0, nodes)  # zero blocks: no contribution
         H = np.array([f.H for f in group])
         g = np.array([f.g for f in group])
         HB = np.einsum("fde,ftej->ftdj", H, B)
@@ -85,9 +91,12 @@ def solve(pivots: FloatArray, factors: Sequence[GraphFactor], fixed: int = 0) ->
     H_all = coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(6 * n, 6 * n)
     ).tocsc()
-    free = np.setdiff1d(np.arange(6 * n), 6 * fixed + np.arange(6))
-    H_free, rhs_free = H_all[free][:, free], rhs.ravel()[free]
+    free = np.arange(6 * h, 6 * n)
+    H_rows = H_all[free]
+    H_free = H_rows[:, free]
+    rhs_free = rhs.ravel()[free] - H_rows[:, : 6 * h] @ held.ravel()
     delta = np.zeros(6 * n)
+    delta[: 6 * h] = held.ravel()
     if free.size <= DENSE_MAX_UNKNOWNS:
         delta[free] = np.linalg.solve(H_free.toarray(), rhs_free)
     else:

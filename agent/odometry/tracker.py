@@ -89,6 +89,17 @@ class SweepResult:
 
 
 @dataclass(frozen=True, slots=True)
+class RecentSmoothing:
+    """One live re-solve (:meth:`LidarOdometry.smooth_recent`): the corrections of nodes
+    ``start`` on, and every knot's move ``(N, 6)`` (ω rad, v m, about its pivot) from the
+    forward pass (the held ones included)."""
+
+    start: int
+    corrections: list[SweepCorrection]
+    moves: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
 class _Features:
     """Feature cells of a sweep as flat indices into its ``(scans, beams)`` grid."""
 
@@ -135,6 +146,15 @@ def _moves(xi: FloatArray, pivots: FloatArray) -> FloatArray:
     return D
 
 
+def _plausible(delta: FloatArray) -> bool:
+    """Whether pose-graph moves ``(N, 6)`` are finite and within what a drift can need."""
+    return bool(
+        np.all(np.isfinite(delta))
+        and np.abs(delta[:, 3:]).max(initial=0.0) <= MAX_SMOOTHING_MOVE_M
+        and np.abs(delta[:, :3]).max(initial=0.0) <= MAX_SMOOTHING_TURN_RAD
+    )
+
+
 def _same_rate(correction: SweepCorrection, span_ns: int, pivot: FloatArray) -> FloatArray:
     """ξ of a correction growing at ``correction``'s rate over ``span_ns``, about ``pivot``."""
     fraction = span_ns / max(correction.t1_ns - correction.t0_ns, 1)
@@ -168,6 +188,10 @@ class LidarOdometry:
     """Every sweep's matches, for :meth:`smooth` (kept only with ``keep_all_corrections``)."""
     _floor_samples: dict[int, FloatArray] = field(default_factory=dict)
     """Each sweep's floor points, for :meth:`smooth`'s re-leveling (kept with the graph)."""
+    _sweeps_since_reset: int = 0
+    """Node number of the next sweep (live, :attr:`corrections` may keep only the latest)."""
+    _held_moves: FloatArray = field(default_factory=lambda: np.zeros((0, 6)))
+    """Every knot's move in the last :meth:`smooth_recent` (the older ones are held there)."""
     releveling: Releveling | None = None
     """What :meth:`smooth` re-leveled the frame by (None: it did not)."""
     _heading: HeadingBlend | None = None
@@ -323,6 +347,8 @@ class LidarOdometry:
         """Back to the state before the first sweep (RO kept)."""
         self.corrections.clear()
         self._graph.clear()
+        self._held_moves = np.zeros((0, 6))
+        self._sweeps_since_reset = 0
         self._floor_samples.clear()
         self._previous = None
         self._C_initial = None
@@ -398,10 +424,11 @@ class LidarOdometry:
                 xi = _xi_from_matrix(T_start @ np.linalg.inv(T_pred_knot), pivot)
 
         correction = SweepCorrection(t_prev, t_knot, C_start, xi, pivot)
-        node = len(self.corrections)
+        node = self._sweeps_since_reset
+        self._sweeps_since_reset += 1
         if not self.corrections and xi_forced is None:
             self._bootstrap = [(sweep, correction)]
-        if self.corrections and not self.keep_all_corrections:
+        if self.corrections and not (self.keep_all_corrections or self._keeps_graph):
             self.corrections.popleft()
         self.corrections.append(correction)
         if self._keeps_graph and result is not None:
@@ -418,10 +445,11 @@ class LidarOdometry:
             cells = valid[voxel_first_indices(pts[valid], self.cloud_voxel_m)]
             cloud_odom = corrected.transform(cells, pts[cells])
         T_end_final = correction.corrections_at(sweep.t1_ns)[0] @ self._ro_at(sweep.t1_ns)[0]
-        searching = 1 < len(self.corrections) <= cfg.leveling.floor_search_sweeps
+        searching = 1 < self._sweeps_since_reset <= cfg.leveling.floor_search_sweeps
         if self._floor is None and (searching or xi_forced is not None):
             self._floor = self._later_floor(grid_odom, T_end_final[:3, 3], announce=searching)
-        if self._keeps_graph and self._floor is not None and cfg.leveling.hindsight:
+        keeps_floor = self.keep_all_corrections and self._keeps_graph and cfg.leveling.hindsight
+        if keeps_floor and self._floor is not None:
             self._floor_samples[node] = floor_sample(grid_odom, self._floor)
         self._previous = Keyframe(T_end_final, corners_odom, OrganizedCloud(grid_odom), node)
         if self._map is not None and not still and self._map.needs_keyframe(T_end_final):
@@ -438,8 +466,11 @@ class LidarOdometry:
 
     @property
     def _keeps_graph(self) -> bool:
+        """Whether the matches are kept as a pose graph: for :meth:`smooth` at the end of a log,
+        or live for :meth:`smooth_recent` (then every correction is kept too: ~0.6 kB a sweep)."""
         mapping = self.config.mapping
-        return self.keep_all_corrections and mapping.enabled and mapping.loop_smoothing
+        wanted = self.keep_all_corrections or mapping.live_smoothing_sweeps > 0
+        return wanted and mapping.enabled and mapping.loop_smoothing
 
     def _factors(
         self, node: int, frames: list[Keyframe], result: SolveResult, xi: FloatArray, still: bool
@@ -493,24 +524,51 @@ class LidarOdometry:
             return 0
         pivots = np.array([c.pivot for c in self.corrections])
         delta = solve_pose_graph(pivots, self._graph)
-        if not np.all(np.isfinite(delta)) or (
-            np.abs(delta[:, 3:]).max() > MAX_SMOOTHING_MOVE_M
-            or np.abs(delta[:, :3]).max() > MAX_SMOOTHING_TURN_RAD
-        ):
+        if not _plausible(delta):
             logger.warning("hindsight smoothing gave an implausible move: forward pass kept")
             return 0
-        xi = np.array([c.xi for c in self.corrections])
-        C_end = _moves(xi, pivots) @ np.array([c.C_start for c in self.corrections])
-        C_end = _moves(delta, pivots) @ C_end
-        C_start = np.concatenate([[self.corrections[0].C_start], C_end[:-1]])
-        xi_new = _xi_from_matrices(C_end @ np.linalg.inv(C_start), pivots)
-        smoothed = [
-            SweepCorrection(c.t0_ns, c.t1_ns, C_start[k], xi_new[k], c.pivot)
-            for k, c in enumerate(self.corrections)
-        ]
+        smoothed = self._moved(delta, 0)
         self.corrections = deque(self._releveled(smoothed, _moves(delta, pivots)))
         moved = np.linalg.norm(delta[:, 3:], axis=1) > 1e-3
         return int(np.count_nonzero(moved))
+
+    def smooth_recent(self) -> RecentSmoothing | None:
+        """Live hindsight (a fixed-lag smoother): re-solve the newest
+        ``mapping.live_smoothing_window`` knots from every match so far, the older ones held
+        where the last re-solve left them. The forward pass (map, :attr:`corrections`, the next
+        sweep's prediction) is left as it was. None while the first sweep is not re-deskewed
+        yet, with fewer than three sweeps, without the graph, or if the solve is implausible."""
+        n = len(self.corrections)
+        if not self._keeps_graph or self._bootstrap or n < 3:
+            return None
+        start = max(0, n - self.config.mapping.live_smoothing_window)
+        held = None
+        if start:
+            held = np.zeros((start, 6))
+            held[: len(self._held_moves)] = self._held_moves[:start]
+        self._graph = [f for f in self._graph if max(f.nodes) >= start]  # the rest: constants
+        pivots = np.array([c.pivot for c in self.corrections])
+        delta = solve_pose_graph(pivots, self._graph, held)
+        if not _plausible(delta):
+            logger.warning("live smoothing gave an implausible move: not published")
+            return None
+        self._held_moves = delta
+        return RecentSmoothing(start, self._moved(delta, start), delta)
+
+    def _moved(self, delta: FloatArray, first: int) -> list[SweepCorrection]:
+        """The corrections from node ``first`` on with every knot ``k`` moved by ``delta[k]``
+        (about its pivot), each starting where the one before it now ends."""
+        corrections = list(self.corrections)
+        pivots = np.array([c.pivot for c in corrections])
+        xi = np.array([c.xi for c in corrections])
+        C_end = _moves(xi, pivots) @ np.array([c.C_start for c in corrections])
+        C_end = _moves(delta, pivots) @ C_end
+        C_start = np.concatenate([[corrections[0].C_start], C_end[:-1]])
+        xi_new = _xi_from_matrices(C_end @ np.linalg.inv(C_start), pivots)
+        return [
+            SweepCorrection(c.t0_ns, c.t1_ns, C_start[k], xi_new[k], c.pivot)
+            for k, c in enumerate(corrections[first:], start=first)
+        ]
 
     def _releveled(
         self, corrections: list[SweepCorrection], knot_moves: FloatArray

@@ -1,7 +1,8 @@
 """``/tam/path`` from the live agent: knot to knot, 50 Hz, and the very poses ``tam process``'s
 forward pass computes offline for that time (which the extrapolated ``/tam/pose`` is not);
-``tam process`` then smooths them in hindsight (``mapping.loop_smoothing``), which a live agent,
-mid-flight, cannot."""
+``tam process`` then smooths them in hindsight (``mapping.loop_smoothing``). The live agent's own
+re-solves (``mapping.live_smoothing_sweeps``) send more paths; they are off here and tested in
+``test_live_smoothing``, which also checks that they leave these forward paths as they are."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ N_PATHS = 2 * BOOTSTRAP + 2
 DEADLINE_S = 30.0
 SAME_M = 1e-6
 SAME_RAD = 1e-6
+FORWARD_ONLY = TamConfig.model_validate({"mapping": {"live_smoothing_sweeps": 0}})
 PATH_TYPE = TOPIC_TYPES[TOPIC_TAM_PATH]
 POSE_TYPE = TOPIC_TYPES[TOPIC_TAM_POSE]
 
@@ -46,7 +48,9 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
     offline."""
     router = Router()
     source = SimSource("orbit", seed=4)
-    agent = LiveAgent("d1", source, [router.endpoint], tmp_path_factory.mktemp("agent-logs"))
+    agent = LiveAgent(
+        "d1", source, [router.endpoint], tmp_path_factory.mktemp("agent-logs"), FORWARD_ONLY
+    )
     thread = threading.Thread(target=agent.run, name="agent-under-test")
     thread.start()
     try:

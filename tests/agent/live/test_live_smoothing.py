@@ -1,0 +1,104 @@
+"""A live flight's re-solves (``mapping.live_smoothing_sweeps``) through the live pipeline: the
+forward pass and ``/tam/pose`` are what they are without them; the re-solved intervals come as
+extra ``/tam/path`` messages that move the poses the ground station tags with."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agent.live.log_replay import replay_log
+from agent.live.pipeline import LivePipeline, PoseEstimate, RefinedPath
+from agent.odometry.config import TamConfig
+from agent.sim.runner import write_sim_log
+from server.flights.trajectory import merge_refined
+from shared import se3
+
+DURATION_S = 24.0
+EVERY = 5
+OFF = TamConfig.model_validate({"mapping": {"live_smoothing_sweeps": 0}})
+ON = TamConfig.model_validate({"mapping": {"live_smoothing_sweeps": EVERY}})
+
+
+@dataclass
+class Published:
+    poses: list[PoseEstimate] = field(default_factory=list)
+    paths: list[tuple[int, RefinedPath]] = field(default_factory=list)
+    pipeline: LivePipeline | None = None
+
+
+def _replay(log: Path, config: TamConfig) -> Published:
+    out = Published()
+    out.pipeline = replay_log(log, config, out.poses.append, lambda t, p: out.paths.append((t, p)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Published, Published]:
+    log = tmp_path_factory.mktemp("live-smoothing") / "orbit-4.mcap"
+    write_sim_log("orbit", DURATION_S, 4, log, progress=False)
+    return _replay(log, OFF), _replay(log, ON)
+
+
+def _same_path(a: RefinedPath, b: RefinedPath) -> bool:
+    return bool(
+        np.array_equal(a.stamps_ns, b.stamps_ns) and np.array_equal(a.T_odom_base, b.T_odom_base)
+    )
+
+
+def _spans(published: Published) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(p.stamps_ns, p.T_odom_base) for _, p in published.paths]
+
+
+def test_the_forward_pass_and_tam_pose_are_untouched(
+    flights: tuple[Published, Published],
+) -> None:
+    off, on = flights
+    assert len(on.poses) == len(off.poses) > 1000
+    for a, b in zip(off.poses, on.poses, strict=True):
+        assert a.stamp_ns == b.stamp_ns
+        np.testing.assert_array_equal(a.T_odom_base, b.T_odom_base)
+    # every forward path comes, in order and unchanged, among the smoothed flight's paths
+    extra, k = [], 0
+    for _, path in on.paths:
+        if k < len(off.paths) and _same_path(path, off.paths[k][1]):
+            k += 1
+        else:
+            extra.append(path)
+    assert k == len(off.paths)
+    assert on.pipeline is not None and off.pipeline is not None
+    assert off.pipeline.smoothing_runs == 0 and off.pipeline.smoothing_republished == 0
+    assert on.pipeline.smoothing_runs >= (on.pipeline.sweeps_processed - 4) // EVERY
+    assert len(extra) == on.pipeline.smoothing_republished > 0
+
+
+def test_re_solved_paths_move_poses_over_published_intervals(
+    flights: tuple[Published, Published],
+) -> None:
+    """Each extra path spans whole intervals already published (from a knot to a knot), and
+    merged as the ground station merges them it moves the tagging poses."""
+    off, on = flights
+    knots = {int(p.stamps_ns[0]) for _, p in off.paths} | {
+        int(p.stamps_ns[-1]) for _, p in off.paths
+    }
+    forward_stamps = np.unique(np.concatenate([p.stamps_ns for _, p in off.paths]))
+    extra = [p for _, p in on.paths if not any(_same_path(p, q) for _, q in off.paths)]
+    assert extra
+    for path in extra:
+        assert int(path.stamps_ns[0]) in knots and int(path.stamps_ns[-1]) in knots
+        assert np.all(np.diff(path.stamps_ns) > 0)
+        assert np.isin(path.stamps_ns, forward_stamps).all()
+    stream_t = np.array([p.stamp_ns for p in off.poses], dtype=np.int64)
+    stream_T = np.stack([p.T_odom_base for p in off.poses])
+    t_off, T_off = merge_refined(
+        stream_t, stream_T, [(p.stamps_ns, p.T_odom_base) for _, p in off.paths]
+    )
+    t_on, T_on = merge_refined(
+        stream_t, stream_T, [(p.stamps_ns, p.T_odom_base) for _, p in on.paths]
+    )
+    np.testing.assert_array_equal(t_on, t_off)
+    moved_m = np.linalg.norm(se3.relative(T_off, T_on)[:, :3, 3], axis=1)
+    assert 1e-4 < moved_m.max() < 0.1

@@ -1,0 +1,144 @@
+"""Live hindsight: the pose graph re-solved in flight (``LidarOdometry.smooth_recent``), a
+fixed-lag smoother that holds the knots older than its window and leaves the forward pass alone."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from agent.lidar.encoder import EncoderTrack
+from agent.lidar.sweeps import SweepAssembler
+from agent.odometry.config import TamConfig
+from agent.odometry.motion_model import SweepCorrection
+from agent.odometry.pose_graph import GraphFactor, solve, twist_transport
+from agent.odometry.tracker import LidarOdometry, RecentSmoothing
+from shared import se3
+from tests.agent.odometry.room import START_NS, T_BASE_MOUNT, simulate_scans
+from tests.agent.odometry.test_pose_graph import (
+    CORRIDOR,
+    OUT_AND_BACK_S,
+    RO_DRIFT_X_M_S,
+    STRONG,
+    WEAK,
+    _corridor_truth,
+    _link,
+)
+
+NO_RELEVELING = {"leveling": {"hindsight": False}}
+"""Live smoothing does not re-level the frame (the live map would have to turn with it)."""
+
+
+def _loop() -> tuple[np.ndarray, list[GraphFactor]]:
+    """Eight knots round a loop, link 3 weak in x, the last one matched 4 cm off the first."""
+    angles = np.linspace(0.0, 1.6 * np.pi, 8)
+    pivots = np.column_stack([15 * np.cos(angles), 15 * np.sin(angles), np.full(8, 2.0)])
+    strong = STRONG * np.eye(6)
+    weak_x = strong.copy()
+    weak_x[3, 3] = WEAK
+    factors = [_link(k, pivots, weak_x if k == 3 else strong, np.zeros(6)) for k in range(1, 8)]
+    offset = np.array([0.0, 0.0, 0.0, 0.04, 0.0, 0.0])
+    A = twist_transport(pivots[0], pivots[7])
+    factors.append(GraphFactor((7, 0), (np.eye(6), -A), strong, -strong @ offset))
+    return pivots, factors
+
+
+def test_knots_held_at_the_full_solution_leave_the_rest_of_it() -> None:
+    pivots, factors = _loop()
+    full = solve(pivots, factors)
+    assert np.abs(full[3:, 3]).min() > 0.03  # the loop's mismatch went into link 3...
+    np.testing.assert_allclose(full[:3], 0.0, atol=1e-3)  # ...not into the knots before it
+    np.testing.assert_allclose(solve(pivots, factors, held=full[:5]), full, atol=1e-9)
+
+
+def test_held_knots_stay_where_they_are_held() -> None:
+    """Holding knot 4 off the solution keeps it there exactly; the later knots follow it."""
+    pivots, factors = _loop()
+    held = solve(pivots, factors)[:5]
+    held[4, 4] += 0.01  # 1 cm along y
+    delta = solve(pivots, factors, held=held)
+    np.testing.assert_array_equal(delta[:5], held)
+    assert delta[5, 4] > 0.005
+
+
+def _corridor_run(
+    config: TamConfig, keep_all: bool, smooth_every: int = 0
+) -> tuple[LidarOdometry, np.ndarray, list[RecentSmoothing]]:
+    """The out-and-back corridor of ``test_pose_graph`` (RO drifting 1.5 cm/s along x, which
+    nothing fixes mid-corridor); returns the odometry, its knot stamps and the live re-solves
+    made every ``smooth_every`` sweeps (none: 0)."""
+    n_scans = int(2 * OUT_AND_BACK_S * 40) + 10
+    scans, enc_t, enc_raw = simulate_scans(
+        _corridor_truth, n_scans, noise_m=0.005, seed=5, room=CORRIDOR
+    )
+    encoder = EncoderTrack()
+    encoder.append(enc_t, enc_raw)
+    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
+    odom = LidarOdometry(config, keep_all_corrections=keep_all)
+    ro_t = START_NS + np.arange(0, int((2 * OUT_AND_BACK_S + 1) * 1e9), 10_000_000)
+    drift = se3.from_rotvec_translation(
+        np.zeros((ro_t.size, 3)), np.outer((ro_t - START_NS) / 1e9, [RO_DRIFT_X_M_S, 0, 0])
+    )
+    odom.ro.append(ro_t, se3.compose(drift, _corridor_truth(ro_t)))
+    runs: list[RecentSmoothing] = []
+    processed = 0
+    for sweep in (s for scan in scans for s in assembler.add_scan(scan)):
+        if odom.ready_for(sweep):
+            odom.process(sweep)
+            processed += 1
+            if smooth_every and processed % smooth_every == 0:
+                run = odom.smooth_recent()
+                if run is not None:
+                    runs.append(run)
+    return odom, np.array([c.t1_ns for c in odom.corrections]), runs
+
+
+def _poses(
+    corrections: list[SweepCorrection], odom: LidarOdometry, stamps_ns: np.ndarray
+) -> np.ndarray:
+    return np.stack(
+        [
+            c.corrections_at(int(t))[0] @ odom.heading.at(int(t))[0]
+            for c, t in zip(corrections, stamps_ns, strict=True)
+        ]
+    )
+
+
+def test_a_live_re_solve_is_tam_process_hindsight_and_leaves_the_forward_pass() -> None:
+    """Over the whole flight (window ≥ sweeps) the live re-solve is ``tam process``'s pose graph
+    (without re-leveling): the corridor's drift goes back where it came in. The live odometry's
+    own corrections — its map, its next prediction, ``/tam/pose`` — stay the forward pass's."""
+    config = TamConfig.model_validate(NO_RELEVELING)
+    offline, knots, _ = _corridor_run(config, keep_all=True)
+    live, live_knots, _ = _corridor_run(config, keep_all=False)
+    np.testing.assert_array_equal(live_knots, knots)
+    forward = live.corrected_poses(knots)
+    x_true = _corridor_truth(knots)[:, 0, 3]
+    assert np.abs(forward[:, 0, 3] - x_true).max() > 0.08  # the drift got in
+
+    smoothing = live.smooth_recent()
+    assert smoothing is not None and smoothing.start == 0
+    assert len(smoothing.corrections) == knots.size
+    np.testing.assert_array_equal(live.corrected_poses(knots), forward)
+    assert offline.smooth() > 5
+    smoothed = _poses(smoothing.corrections, live, knots)
+    moved = se3.relative(offline.corrected_poses(knots), smoothed)
+    assert np.linalg.norm(moved[:, :3, 3], axis=1).max() < 1e-9
+    assert np.abs(smoothed[:, 0, 3] - x_true).max() < 0.02
+
+
+def test_a_short_window_holds_the_older_knots_where_it_left_them() -> None:
+    """Re-solving every 3 sweeps over the newest 6, as the flight goes: a knot that left the
+    window keeps the move of the last re-solve that had it, the matches on held knots only are
+    let go, and the result is not the whole flight's solve."""
+    config = TamConfig.model_validate({**NO_RELEVELING, "mapping": {"live_smoothing_window": 6}})
+    odom, _, runs = _corridor_run(config, keep_all=False, smooth_every=3)
+    assert len(runs) >= 4 and runs[-1].start > 0
+    for before, after in itertools.pairwise(runs):
+        np.testing.assert_array_equal(after.moves[: after.start], before.moves[: after.start])
+        assert len(after.moves) == len(before.moves) + 3
+    assert all(max(f.nodes) >= runs[-1].start for f in odom._graph)
+    whole, _, _ = _corridor_run(TamConfig.model_validate(NO_RELEVELING), keep_all=False)
+    everything = whole.smooth_recent()
+    assert everything is not None
+    assert np.abs(runs[-1].moves - everything.moves[: len(runs[-1].moves)]).max() > 1e-4

@@ -3,8 +3,10 @@
 ``/tam/pose`` is streamed live (the latest sweep correction extrapolated to each RO sample);
 about a sweep later the agent publishes ``/tam/path``, the final poses of the knot interval that
 sweep settled (``nav_msgs/msg/Path`` in ``odom``, poses from the interval's start to its end,
-header stamp = the end). Inside each path's span ``[first pose, last pose]`` its poses replace
-every other sample; where paths overlap the later one (in arrival order) wins.
+header stamp = the end), and every few sweeps the run of intervals its live re-solve of the pose
+graph moved (``mapping.live_smoothing_sweeps``), knot to knot. Inside each path's span
+``[first pose, last pose]`` its poses replace every other sample; where paths overlap the later
+one (in arrival order) wins.
 """
 
 from __future__ import annotations

@@ -10,11 +10,12 @@ log time = receive time). Uploads are tagged against the whole flight's recorded
 and get intrinsics from their EXIF focal length (none without one).
 
 About a sweep after the live ``/tam/pose`` the agent sends ``/tam/path``: the final poses of an
-interval (:mod:`server.flights.trajectory`). They go to the same worker, replace the streamed
-poses of that span for tagging, and every recent live image of the drone's recording flight
-exposed inside the span is retagged against them: the change is kept in the record's retag
-history, the new tag recorded as ``/tam/image_tag`` and listeners told. A malformed path is
-counted (``path_malformed``) and ignored.
+interval (:mod:`server.flights.trajectory`), and again, up to minutes later, the intervals its
+live re-solve of the pose graph moved. They go to the same worker, replace the streamed poses
+(and earlier paths) of that span for tagging, and every recent live image of the drone's
+recording flight exposed inside the span is retagged against them: the change is kept in the
+record's retag history, the new tag recorded as ``/tam/image_tag`` and listeners told. A
+malformed path is counted (``path_malformed``) and ignored.
 """
 
 from __future__ import annotations
@@ -64,8 +65,12 @@ IMAGE_TAG_TYPE = TOPIC_TYPES[TOPIC_IMAGE_TAG]
 POSE_WAIT_S = 1.0
 """A live image waits this long for a pose after its exposure before it is tagged anyway."""
 QUEUE_SIZE = 64
-KEEP_PATHS = 120
-"""Refined paths kept per drone: ~2 min at one a sweep (the pose history holds 60 s)."""
+KEEP_PATHS_NS = 240 * 1_000_000_000
+"""Refined paths kept per drone: those ending within 4 min of the newest one. The agent sends
+an interval again while its live re-solve still moves it (the newest 3 min of sweeps,
+``mapping.live_smoothing_window``), so a path may cover time the 60 s pose history has let go."""
+KEEP_PATHS_MAX = 4000
+"""...and at most this many (~1.5 a sweep arrive, the re-solved ones included)."""
 RECENT_IMAGES = 256
 """Live images per drone a later ``/tam/path`` may still retag."""
 SOURCE_LIVE = "live"
@@ -210,11 +215,7 @@ class ImageService:
         if stamps.size == 0:
             return stamps, T
         with self._paths_lock:
-            spans = [
-                s
-                for s in self._paths.get(drone_id, ())
-                if s[0][-1] >= stamps[0] and s[0][0] <= stamps[-1]
-            ]
+            spans = list(self._paths.get(drone_id, ()))
         return merge_refined(stamps, T, spans)
 
     def handle_live(self, drone_id: str, recv_time_ns: int, raw: bytes) -> ImageRecord | None:
@@ -305,10 +306,13 @@ class ImageService:
         """Keep a path; one ending before every kept path (a restarted or replayed agent)
         restarts the drone's paths."""
         with self._paths_lock:
-            paths = self._paths.setdefault(drone_id, deque(maxlen=KEEP_PATHS))
+            paths = self._paths.setdefault(drone_id, deque(maxlen=KEEP_PATHS_MAX))
             if paths and span[0][-1] < paths[0][0][0]:
                 paths.clear()
             paths.append(span)
+            newest_ns = max(int(s[0][-1]) for s in paths)
+            while paths[0][0][-1] < newest_ns - KEEP_PATHS_NS:
+                paths.popleft()
 
     def camera_model(
         self, flight_id: str

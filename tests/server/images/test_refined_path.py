@@ -13,6 +13,7 @@ import zenoh
 from fastapi.testclient import TestClient
 
 from agent.rawlog import RawLogReader
+from server.images.poses import HISTORY_POSES
 from server.images.service import TOPIC_IMAGE_TAG
 from server.inspection import read_poses_csv
 from shared import camera, msgs, se3
@@ -189,3 +190,30 @@ def test_recorded_paths_win_over_the_recorded_poses_after_landing(
     assert response.status_code == 201, response.text
     tag = response.json()["image"]["tag"]
     np.testing.assert_allclose(tag["position"], _camera_xyz(refined_T(upload_ns)), atol=1e-6)
+
+
+def test_a_path_older_than_the_pose_history_still_retags_what_it_covers(
+    client: TestClient, drone: zenoh.Session
+) -> None:
+    """The agent's live re-solves send intervals again minutes later (``/tam/path`` for a span
+    the server's 60 s of streamed poses no longer holds): the images there are retagged onto
+    it, not left without a pose."""
+    flight_id = stream(client, drone)
+    put(drone, TOPIC_CAMERA, image_bytes(EXPOSURE_NS, 1))
+    wait_for(lambda: _images(client, flight_id), what="the image")
+    service = client.app.state.images  # type: ignore[attr-defined]
+    later = HISTORY_POSES + 200
+    for i in range(N_POSES, later):
+        stamp = BASE_STAMP_NS + i * POSE_PERIOD_NS
+        put(drone, TOPIC_TAM_POSE, msgs.encode(odometry_msg(stamp, streamed_T(stamp))))
+    last = BASE_STAMP_NS + (later - 1) * POSE_PERIOD_NS
+    wait_for(lambda: service.poses.latest_ns("d1") == last, what="a minute more of poses")
+    assert service.poses.arrays("d1")[0][0] > PATH_T1_NS  # the path's span is out of it
+    put(drone, TOPIC_TAM_PATH, path_bytes())
+    image = wait_for(
+        lambda: (i := _images(client, flight_id)[EXPOSURE_NS])["retags"] and i, what="the retag"
+    )
+    assert image["tag"]["quality"] == "interpolated"
+    np.testing.assert_allclose(
+        image["tag"]["position"], _camera_xyz(refined_T(EXPOSURE_NS)), atol=1e-6
+    )

@@ -8,7 +8,13 @@ alignment: the error an operator gets). Three TAM pose streams at 50 Hz: each sw
 correction, interpolated between knots, as ``tam process`` gives it (hindsight pose graph
 included); the same without the pose graph, which is the live agent's refined ``/tam/path`` (a
 live photo's tag ~1–1.5 s after exposure); and the live ``/tam/pose`` (the latest correction
-available, extrapolated: a live photo's first tag). More rows split the budget: the first
+available, extrapolated: a live photo's first tag). Two rows replay the log through the live
+agent's own pipeline (:func:`agent.live.log_replay.replay_log`) and merge what it sends as the
+ground station does: every ``/tam/path``, the agent's live re-solves of the pose graph included
+(``mapping.live_smoothing_sweeps``), over ``/tam/pose`` — the tags after the flight, and each tag
+as it stood 10 s after its exposure, in flight; both over the exposures before the last sweep
+the agent settled (the log's last second has no sweep after it: in a flight the landing would
+follow). More rows split the budget: the first
 stream aligned onto the truth at the first pose (origin) and by least squares (SE(3), evo's
 ``-a``), which removes the frame error the odometry starts with; the same exposures tagged
 against the ground-truth poses at 50 Hz (interpolation error alone); and against RO at 50 Hz.
@@ -30,6 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from agent.evaluation.alignment import align_origin, align_se3
+from agent.live.log_replay import replay_log
+from agent.live.pipeline import PoseEstimate, RefinedPath
 from agent.odometry.config import TamConfig
 from agent.odometry.gyro import GyroTrack
 from agent.odometry.heading_blend import HeadingBlend
@@ -39,6 +47,7 @@ from agent.offline.process import ProcessResult, process_log
 from agent.sim.runner import write_sim_log
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
+from server.flights.trajectory import RefinedSpan, merge_refined
 from shared import camera, se3, tagging
 from shared.timeutil import NS_PER_S
 
@@ -46,7 +55,7 @@ POSE_DECIMATION = 2
 """RO-rate (100 Hz) corrected poses → the 50 Hz /tam/pose stream."""
 WARM_UP_S = 5.0
 """Exposures start this long after the log start (the first sweeps)."""
-ROWS_PER_SEED = 7
+ROWS_PER_SEED = 9
 TARGET_POSITION_M = 0.03
 TARGET_ORIENTATION_DEG = 0.3
 
@@ -95,6 +104,10 @@ HINDSIGHT = "TAM, each sweep's own correction, 50 Hz"
 FORWARD = "TAM live /tam/path (the forward pass: no hindsight pose graph)"
 FORWARD_ONLY = TamConfig.model_validate({"mapping": {"loop_smoothing": False}})
 LIVE = "TAM live /tam/pose (latest correction extrapolated)"
+SMOOTHED = "TAM live, after the flight (/tam/path with the agent's re-solves; /tam/pose elsewhere)"
+IN_FLIGHT_LAG_S = 10.0
+"""The in-flight row: each tag as it stood this long after its exposure."""
+IN_FLIGHT = f"  same, {IN_FLIGHT_LAG_S:.0f} s after each exposure (in flight)"
 READOUT_NS = 25_000_000
 """A sweep's last scan reaches the agent one scan period after its first beam."""
 
@@ -123,6 +136,45 @@ def live_poses(
         correction = result.sweeps[int(k)].correction
         out[sel] = correction.corrections_at(ro_stamps_ns[sel]) @ (G @ ro_T[sel])
     return out
+
+
+@dataclass
+class LiveReplay:
+    """What the live agent publishes over the log (:func:`agent.live.log_replay.replay_log`):
+    ``/tam/pose`` at 50 Hz, and each ``/tam/path`` with the log time it was sent at."""
+
+    pose_stamps_ns: np.ndarray
+    pose_T: np.ndarray
+    paths: list[tuple[int, RefinedSpan]]
+
+    def merged(self, sent_by_ns: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The ground station's tagging poses (:func:`merge_refined`, later paths win) from
+        the paths sent by ``sent_by_ns`` (all: None)."""
+        spans = [s for t, s in self.paths if sent_by_ns is None or t <= sent_by_ns]
+        return merge_refined(self.pose_stamps_ns, self.pose_T, spans)
+
+    @property
+    def last_knot_ns(self) -> int:
+        """The end of the last interval the agent settled: later exposures (the log's last
+        second) had no sweep after them and keep their ``/tam/pose`` tag."""
+        return max(int(s[0][-1]) for _, s in self.paths)
+
+
+def live_replay(raw: Path) -> LiveReplay:
+    stamps: list[int] = []
+    poses: list[np.ndarray] = []
+    paths: list[tuple[int, RefinedSpan]] = []
+
+    def on_pose(p: PoseEstimate) -> None:
+        stamps.append(p.stamp_ns)
+        poses.append(p.T_odom_base)
+
+    def on_path(t_ns: int, p: RefinedPath) -> None:
+        paths.append((t_ns, (p.stamps_ns, p.T_odom_base)))
+
+    replay_log(raw, TamConfig(), on_pose, on_path)
+    t = np.array(stamps, dtype=np.int64)[::POSE_DECIMATION]
+    return LiveReplay(t, np.stack(poses)[::POSE_DECIMATION], paths)
 
 
 def heading_blend(data: RawLogData, result: ProcessResult) -> HeadingBlend:
@@ -175,12 +227,25 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_tam = result.trajectory.T[::POSE_DECIMATION]
     T_forward = forward.trajectory.T[::POSE_DECIMATION]
     T_live = live_poses(result, ro_stamps, ro_T, data)
+    live = live_replay(raw)
+    settled = exposures <= live.last_knot_ns  # the log ends before a sweep settles the rest
+    after_flight = [
+        tagging.tag_image(*live.merged(), int(e), T_base_camera) for e in exposures[settled]
+    ]
+    in_flight = [
+        tagging.tag_image(
+            *live.merged(int(e) + round(IN_FLIGHT_LAG_S * NS_PER_S)), int(e), T_base_camera
+        )
+        for e in exposures[settled]
+    ]
     return [
         row(HINDSIGHT, stamps, T_tam),
         row("  same, origin-aligned", stamps, align_origin(T_gt, T_tam)),
         row("  same, SE(3)-aligned", stamps, align_se3(T_gt, T_tam)),
         row(FORWARD, stamps, T_forward),
         row(LIVE, ro_stamps, T_live),
+        _row(SMOOTHED, seed, after_flight, truth[settled], flight_max_m(*live.merged())),
+        _row(IN_FLIGHT, seed, in_flight, truth[settled], float("nan")),
         row("ground truth 50 Hz (interpolation only)", gt_stamps, T_gt),
         row("RO 50 Hz", ro_stamps, ro_T),
     ]
@@ -240,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.extend(run_seed(seed, args.duration, args.every, Path(tmp)))
             print("\n".join(_table(rows[-ROWS_PER_SEED:])[2:]), flush=True)
     verdicts = []
-    for source in (HINDSIGHT, FORWARD, LIVE):
+    for source in (HINDSIGHT, FORWARD, LIVE, SMOOTHED, IN_FLIGHT):
         sel = [r for r in rows if r.source == source]
         worst_pos = max(r.pos_max_m for r in sel)
         worst_rot = max(r.rot_max_deg for r in sel)
@@ -248,11 +313,15 @@ def main(argv: list[str] | None = None) -> int:
         met = worst_pos <= TARGET_POSITION_M and worst_rot <= TARGET_ORIENTATION_DEG
         passing = [r.seed for r in sel if r.pos_max_m <= TARGET_POSITION_M]
         anywhere = [r.seed for r in sel if r.flight_max_m <= TARGET_POSITION_M]
+        instant = (
+            f", and at any instant on {len(anywhere)} of {len(sel)}"
+            if all(np.isfinite(r.flight_max_m) for r in sel)
+            else ""
+        )
         verdicts.append(
             f"{source}: position RMSE ≤ {worst_rmse:.4f} m, worst tag {worst_pos:.4f} m, "
             f"{worst_rot:.4f}° — " + ("met" if met else "NOT met") + " for every tag; every "
-            f"tag within {TARGET_POSITION_M} m on {len(passing)} of {len(sel)} seeds, and at any "
-            f"instant on {len(anywhere)} of {len(sel)}."
+            f"tag within {TARGET_POSITION_M} m on {len(passing)} of {len(sel)} seeds{instant}."
         )
     verdict = (
         f"Target (issue #8): interpolated tags within {TARGET_POSITION_M} m and "

@@ -138,7 +138,7 @@ class MappingConfig(_Section):
         "let it in",
     )
     live_smoothing_sweeps: int = Field(
-        5,
+        2,
         ge=0,
         description="live: re-solve the pose graph every this many sweeps and republish the "
         "poses it moved as /tam/path, so photos are retagged in flight (0: off; the forward "

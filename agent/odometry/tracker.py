@@ -40,7 +40,14 @@ from agent.odometry.motion_model import (
     rotated_xi,
 )
 from agent.odometry.organized import OrganizedCloud
-from agent.odometry.pose_graph import FIXED_TARGET, GraphFactor, twist_transport
+from agent.odometry.pose_graph import (
+    FIXED_TARGET,
+    GraphFactor,
+    NormalTerms,
+    solve_assembled,
+    twist_transport,
+)
+from agent.odometry.pose_graph import assemble as assemble_graph
 from agent.odometry.pose_graph import solve as solve_pose_graph
 from agent.odometry.pose_track import PoseTrack
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
@@ -186,6 +193,9 @@ class LidarOdometry:
     """The sweeps so far and their corrections, until the first one is re-deskewed."""
     _graph: list[GraphFactor] = field(default_factory=list)
     """Every sweep's matches, for :meth:`smooth` (kept only with ``keep_all_corrections``)."""
+    _graph_terms: list[NormalTerms] = field(default_factory=list)
+    """Live: each sweep's matches assembled into normal-equation terms, for
+    :meth:`smooth_recent` (those of sweeps older than its window let go)."""
     _floor_samples: dict[int, FloatArray] = field(default_factory=dict)
     """Each sweep's floor points, for :meth:`smooth`'s re-leveling (kept with the graph)."""
     _sweeps_since_reset: int = 0
@@ -347,6 +357,7 @@ class LidarOdometry:
         """Back to the state before the first sweep (RO kept)."""
         self.corrections.clear()
         self._graph.clear()
+        self._graph_terms.clear()
         self._held_moves = np.zeros((0, 6))
         self._sweeps_since_reset = 0
         self._floor_samples.clear()
@@ -432,7 +443,11 @@ class LidarOdometry:
             self.corrections.popleft()
         self.corrections.append(correction)
         if self._keeps_graph and result is not None:
-            self._graph.extend(self._factors(node, frames, result, xi, still))
+            factors = self._factors(node, frames, result, xi, still)
+            if self.keep_all_corrections:
+                self._graph.extend(factors)
+            else:  # live: assembled once, for every later re-solve
+                self._graph_terms.append(assemble_graph(factors))
 
         corrected = SweepPoses(sweep, lambda t: correction.corrections_at(t) @ self._ro_at(t))
         corners_odom = corrected.transform(feats.corner, pts[feats.corner])
@@ -546,9 +561,12 @@ class LidarOdometry:
         if start:
             held = np.zeros((start, 6))
             held[: len(self._held_moves)] = self._held_moves[:start]
-        self._graph = [f for f in self._graph if max(f.nodes) >= start]  # the rest: constants
-        pivots = np.array([c.pivot for c in self.corrections])
-        delta = solve_pose_graph(pivots, self._graph, held)
+        if self.keep_all_corrections:  # a log's graph, re-solved as a live one would be
+            terms = [assemble_graph([f for f in self._graph if max(f.nodes) >= start])]
+        else:  # the terms on held knots only are constants: let go
+            self._graph_terms = [t for t in self._graph_terms if t.last_node >= start]
+            terms = self._graph_terms
+        delta = solve_assembled(n, terms, held)
         if not _plausible(delta):
             logger.warning("live smoothing gave an implausible move: not published")
             return None

@@ -137,7 +137,7 @@ def test_a_short_window_holds_the_older_knots_where_it_left_them() -> None:
     for before, after in itertools.pairwise(runs):
         np.testing.assert_array_equal(after.moves[: after.start], before.moves[: after.start])
         assert len(after.moves) == len(before.moves) + 3
-    assert all(max(f.nodes) >= runs[-1].start for f in odom._graph)
+    assert all(t.last_node >= runs[-1].start for t in odom._graph_terms)
     whole, _, _ = _corridor_run(TamConfig.model_validate(NO_RELEVELING), keep_all=False)
     everything = whole.smooth_recent()
     assert everything is not None

@@ -11,7 +11,7 @@ from agent.lidar.encoder import EncoderTrack
 from agent.lidar.sweeps import SweepAssembler
 from agent.odometry.config import TamConfig
 from agent.odometry.motion_model import SweepCorrection
-from agent.odometry.pose_graph import GraphFactor, solve, twist_transport
+from agent.odometry.pose_graph import solve
 from agent.odometry.tracker import LidarOdometry, RecentSmoothing
 from shared import se3
 from tests.agent.odometry.room import START_NS, T_BASE_MOUNT, simulate_scans
@@ -19,46 +19,29 @@ from tests.agent.odometry.test_pose_graph import (
     CORRIDOR,
     OUT_AND_BACK_S,
     RO_DRIFT_X_M_S,
-    STRONG,
-    WEAK,
     _corridor_truth,
-    _link,
+    loop_closure_graph,
 )
 
 NO_RELEVELING = {"leveling": {"hindsight": False}}
 """Live smoothing does not re-level the frame (the live map would have to turn with it)."""
 
 
-def _loop() -> tuple[np.ndarray, list[GraphFactor]]:
-    """Eight knots round a loop, link 3 weak in x, the last one matched 4 cm off the first."""
-    angles = np.linspace(0.0, 1.6 * np.pi, 8)
-    pivots = np.column_stack([15 * np.cos(angles), 15 * np.sin(angles), np.full(8, 2.0)])
-    strong = STRONG * np.eye(6)
-    weak_x = strong.copy()
-    weak_x[3, 3] = WEAK
-    factors = [_link(k, pivots, weak_x if k == 3 else strong, np.zeros(6)) for k in range(1, 8)]
-    offset = np.array([0.0, 0.0, 0.0, 0.04, 0.0, 0.0])
-    A = twist_transport(pivots[0], pivots[7])
-    factors.append(GraphFactor((7, 0), (np.eye(6), -A), strong, -strong @ offset))
-    return pivots, factors
-
-
 def test_knots_held_at_the_full_solution_leave_the_rest_of_it() -> None:
-    pivots, factors = _loop()
+    pivots, factors = loop_closure_graph()
     full = solve(pivots, factors)
-    assert np.abs(full[3:, 3]).min() > 0.03  # the loop's mismatch went into link 3...
-    np.testing.assert_allclose(full[:3], 0.0, atol=1e-3)  # ...not into the knots before it
-    np.testing.assert_allclose(solve(pivots, factors, held=full[:5]), full, atol=1e-9)
+    assert np.abs(full[4:, 3]).min() > 0.04  # the loop's mismatch went into link 4
+    np.testing.assert_allclose(solve(pivots, factors, held=full[:6]), full, atol=1e-9)
 
 
 def test_held_knots_stay_where_they_are_held() -> None:
-    """Holding knot 4 off the solution keeps it there exactly; the later knots follow it."""
-    pivots, factors = _loop()
-    held = solve(pivots, factors)[:5]
-    held[4, 4] += 0.01  # 1 cm along y
+    """Holding knot 5 off the solution keeps it there exactly; the later knots follow it."""
+    pivots, factors = loop_closure_graph()
+    held = solve(pivots, factors)[:6]
+    held[5, 4] += 0.01  # 1 cm along y
     delta = solve(pivots, factors, held=held)
-    np.testing.assert_array_equal(delta[:5], held)
-    assert delta[5, 4] > 0.005
+    np.testing.assert_array_equal(delta[:6], held)
+    assert delta[6, 4] > 0.005
 
 
 def _corridor_run(

@@ -42,6 +42,23 @@ def _link(k: int, pivots: np.ndarray, H: np.ndarray, z_min: np.ndarray) -> Graph
     return GraphFactor((k, k - 1), (np.eye(6), -A), H, -H @ z_min)
 
 
+LOOP_OFFSET = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
+
+
+def loop_closure_graph() -> tuple[np.ndarray, list[GraphFactor]]:
+    """Ten knots round a loop, link 4 weak in x, the last knot matched :data:`LOOP_OFFSET` off
+    the first."""
+    angles = np.linspace(0.0, 1.8 * np.pi, 10)
+    pivots = np.column_stack([20 * np.cos(angles), 20 * np.sin(angles), np.full(10, 3.0)])
+    strong = np.diag([STRONG_ROTATION] * 3 + [STRONG] * 3)
+    weak_x = strong.copy()
+    weak_x[3, 3] = WEAK
+    factors = [_link(k, pivots, weak_x if k == 4 else strong, np.zeros(6)) for k in range(1, 10)]
+    A = twist_transport(pivots[0], pivots[9])
+    factors.append(GraphFactor((9, 0), (np.eye(6), -A), strong, -strong @ LOOP_OFFSET))
+    return pivots, factors
+
+
 @pytest.mark.parametrize("dense_max", [pose_graph.DENSE_MAX_UNKNOWNS, 0])
 def test_a_loop_closure_goes_into_the_weak_link(
     dense_max: int, monkeypatch: pytest.MonkeyPatch
@@ -50,18 +67,10 @@ def test_a_loop_closure_goes_into_the_weak_link(
     last knot matched the first and says it is 5 cm off in x: the whole 5 cm goes into link 4,
     the knots before it stay, the ones after it move. Dense and sparse solves alike."""
     monkeypatch.setattr(pose_graph, "DENSE_MAX_UNKNOWNS", dense_max)
-    angles = np.linspace(0.0, 1.8 * np.pi, 10)
-    pivots = np.column_stack([20 * np.cos(angles), 20 * np.sin(angles), np.full(10, 3.0)])
-    strong = np.diag([STRONG_ROTATION] * 3 + [STRONG] * 3)
-    weak_x = strong.copy()
-    weak_x[3, 3] = WEAK
-    factors = [_link(k, pivots, weak_x if k == 4 else strong, np.zeros(6)) for k in range(1, 10)]
-    offset = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
-    A = twist_transport(pivots[0], pivots[9])
-    factors.append(GraphFactor((9, 0), (np.eye(6), -A), strong, -strong @ offset))
+    pivots, factors = loop_closure_graph()
     delta = solve(pivots, factors)
     np.testing.assert_allclose(delta[:4], 0.0, atol=1e-4)
-    np.testing.assert_allclose(delta[4:], np.broadcast_to(offset, (6, 6)), atol=1e-4)
+    np.testing.assert_allclose(delta[4:], np.broadcast_to(LOOP_OFFSET, (6, 6)), atol=1e-4)
 
 
 def test_a_consistent_graph_stays_put() -> None:

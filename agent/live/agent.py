@@ -131,6 +131,8 @@ class LiveAgent:
             odometry_dropped=self.pipeline.dropped_items + self.pipeline.sweeps_dropped,
             odometry_queue_depth=self.pipeline.queue_depth,
             sweeps=self.pipeline.sweeps_processed,
+            resolves=self.pipeline.smoothing_runs,
+            resolve_ms=self.pipeline.last_smoothing_ms,
         )
         try:
             load = SystemLoad(

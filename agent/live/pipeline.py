@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -184,6 +185,8 @@ class LivePipeline:
         )
         self._smoothed = SmoothedPaths()
         self.smoothing_runs = 0
+        self.last_smoothing_ms = float("nan")
+        """CPU time of the last live re-solve and its paths (worker thread, ms)."""
         self.smoothing_republished = 0
         """Paths sent again (runs of intervals a live re-solve moved)."""
         self._assembler: SweepAssembler | None = None
@@ -390,12 +393,15 @@ class LivePipeline:
     def _republish_smoothed(self) -> None:
         """Re-solve the newest knots (``LidarOdometry.smooth_recent``) and send the intervals
         it moved again as ``/tam/path``."""
+        started = time.thread_time()
         smoothing = self._odometry.smooth_recent()
         if smoothing is None:
             return
         self.smoothing_runs += 1
         try:
-            for stamps_ns, T_odom_base in self._smoothed.updates(smoothing):
+            updates = self._smoothed.updates(smoothing)
+            self.last_smoothing_ms = (time.thread_time() - started) * 1e3
+            for stamps_ns, T_odom_base in updates:
                 self.smoothing_republished += 1
                 self.on_path(RefinedPath(stamps_ns, T_odom_base))
         except Exception:

@@ -8,7 +8,8 @@ Statuses (``name``) and their keys (``KeyValue.key``, values as decimal strings)
 - ``fc``: ``rate_hz``, ``age_s``
 - ``imu``: ``rate_hz``, ``age_s`` (optional sensor: always OK)
 - ``odometry``: ``sweeps``, ``correspondences``, ``residual_rms_m``, ``degenerate_directions``,
-  ``still``, ``processing_ms``, ``queue_depth``, ``dropped``
+  ``still``, ``processing_ms``, ``queue_depth``, ``dropped``, ``resolves`` (live re-solves of the
+  pose graph so far) and ``resolve_ms`` (the last one's CPU time)
 - ``system``: ``cpu_percent``, ``rss_mb``, ``publish_errors``, ``record_errors``,
   ``record_dropped``, ``recording``
 
@@ -60,6 +61,8 @@ class AgentCounters:
     odometry_dropped: int
     odometry_queue_depth: int
     sweeps: int
+    resolves: int = 0
+    resolve_ms: float = float("nan")
 
 
 def _status(
@@ -169,5 +172,6 @@ def _odometry_status(
         correspondences=health.correspondences, residual_rms_m=health.residual_rms_m,
         degenerate_directions=health.degenerate_directions, still=health.still,
         processing_ms=health.processing_ms, queue_depth=counters.odometry_queue_depth,
-        dropped=counters.odometry_dropped,
+        dropped=counters.odometry_dropped, resolves=counters.resolves,
+        resolve_ms=counters.resolve_ms,
     )  # fmt: skip

@@ -31,3 +31,18 @@ def test_every_key_the_page_reads_is_published_by_the_agent() -> None:
     wanted = _page_keys()
     assert len(wanted) >= 8
     assert wanted <= published, sorted(wanted - published)
+
+
+def test_the_odometry_status_carries_the_live_re_solves() -> None:
+    status = build_status(
+        1_767_225_600_000_000_000,
+        "d1",
+        SensorMonitor(),
+        {},
+        SweepHealth(120, 0.01, 0, False, 40.0),
+        AgentCounters(0, 0, 0, True, 0, 0, 30, resolves=14, resolve_ms=9.5),
+        SystemLoad(12.0, 300.0),
+    )
+    (odometry,) = [s for s in status.status if s.name == "odometry"]
+    values = {kv.key: kv.value for kv in odometry.values}
+    assert (values["resolves"], float(values["resolve_ms"])) == ("14", 9.5)

@@ -73,6 +73,7 @@ def test_the_forward_pass_and_tam_pose_are_untouched(
     assert off.pipeline.smoothing_runs == 0 and off.pipeline.smoothing_republished == 0
     assert on.pipeline.smoothing_runs >= (on.pipeline.sweeps_processed - 4) // EVERY
     assert len(extra) == on.pipeline.smoothing_republished > 0
+    assert 0.0 < on.pipeline.last_smoothing_ms < 1000.0
 
 
 def test_re_solved_paths_move_poses_over_published_intervals(

@@ -117,11 +117,12 @@ def live_poses(
 ) -> np.ndarray:
     """The poses the live agent would have published: each RO sample corrected with the latest
     sweep correction already available then (extrapolated past its knot, as ``LivePipeline``
-    does), a sweep being available once its last scan is in and it has been processed, and the
+    does), a sweep being available once its last scan is in and it has been processed (its CPU
+    time: the wall time swings with whatever else the machine runs), and the
     odometry's heading blend held as it was at that sweep's end (``latest_transform``)."""
     knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
     half_sweep = np.diff(knots, prepend=knots[0] - int(np.median(np.diff(knots)))) // 2
-    processing = np.array([s.health.processing_ms for s in result.sweeps]) * 1e6
+    processing = np.array([s.health.processing_cpu_ms for s in result.sweeps]) * 1e6
     ready = knots + half_sweep + READOUT_NS + processing.astype(np.int64)
     which = np.searchsorted(ready, ro_stamps_ns, side="right") - 1
     blend = heading_blend(data, result)
@@ -134,7 +135,8 @@ def live_poses(
         ]
         G = blend.transform_at(int(t_ref))
         correction = result.sweeps[int(k)].correction
-        out[sel] = correction.corrections_at(ro_stamps_ns[sel]) @ (G @ ro_T[sel])
+        C = correction.corrections_at(ro_stamps_ns[sel], rotation_held_from_ns=int(sweep_end))
+        out[sel] = C @ (G @ ro_T[sel])
     return out
 
 
@@ -210,8 +212,8 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     def tag_all(stamps_ns: np.ndarray, T: np.ndarray) -> list[tagging.ImageTag]:
         return [tagging.tag_image(stamps_ns, T, int(e), T_base_camera) for e in exposures]
 
-    def flight_max_m(stamps_ns: np.ndarray, T: np.ndarray) -> float:
-        keep = stamps_ns >= first
+    def flight_max_m(stamps_ns: np.ndarray, T: np.ndarray, until_ns: int = last) -> float:
+        keep = (stamps_ns >= first) & (stamps_ns <= until_ns)
         p, R_true = sim.trajectory.poses((stamps_ns[keep] - sim.start_ns) / NS_PER_S)
         cam_true = se3.compose(se3.from_rotation_translation(R_true, p), T_base_camera)
         cam = se3.compose(T[keep], T_base_camera)
@@ -244,7 +246,13 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
         row("  same, SE(3)-aligned", stamps, align_se3(T_gt, T_tam)),
         row(FORWARD, stamps, T_forward),
         row(LIVE, ro_stamps, T_live),
-        _row(SMOOTHED, seed, after_flight, truth[settled], flight_max_m(*live.merged())),
+        _row(
+            SMOOTHED,
+            seed,
+            after_flight,
+            truth[settled],
+            flight_max_m(*live.merged(), until_ns=live.last_knot_ns),
+        ),
         _row(IN_FLIGHT, seed, in_flight, truth[settled], float("nan")),
         row("ground truth 50 Hz (interpolation only)", gt_stamps, T_gt),
         row("RO 50 Hz", ro_stamps, ro_T),

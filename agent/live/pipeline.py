@@ -3,7 +3,8 @@
 
 :meth:`LivePipeline.feed` runs in the flight loop and never waits on odometry: each RO sample
 becomes a corrected pose at once (the latest correction applied to RO with its heading blended
-as last blended, as ``LidarOdometry.corrected_poses`` does past the last sweep), while scans,
+as last blended, its translation extrapolated and its rotation held from the sweep's last beam
+on), while scans,
 encoder, RO and gyro samples go through one bounded queue to a single worker thread that
 assembles and matches sweeps.
 
@@ -197,9 +198,9 @@ class LivePipeline:
         self._thread = threading.Thread(target=self._work, name="tam-odometry", daemon=True)
         self._stopping = threading.Event()
         self._lock = threading.Lock()
-        self._correction: SweepCorrection | None = None  # replaced whole: safe to read unlocked
-        self._heading_transform = np.eye(4)
-        """The heading blend held at the last sweep (``HeadingBlend.latest_transform``)."""
+        self._latest: tuple[SweepCorrection, int, FloatArray] | None = None
+        """The last sweep's correction, its last beam's stamp and the heading blend held there
+        (``HeadingBlend.latest_transform``); replaced whole, so safe to read unlocked."""
         self.latest_health: SweepHealth | None = None
         self.sweeps_processed = 0
         self.sweeps_dropped = 0
@@ -254,10 +255,12 @@ class LivePipeline:
     ) -> PoseEstimate:
         """The latest correction applied to the RO pose at ``stamp_ns`` (its heading blended
         with the gyro's as the odometry's last blended pose was)."""
-        correction = self._correction
+        latest = self._latest
         T = T_odom_base_ro
-        if correction is not None:
-            T = correction.corrections_at(stamp_ns)[0] @ self._heading_transform @ T
+        if latest is not None:
+            correction, sweep_end_ns, heading = latest
+            C = correction.corrections_at(stamp_ns, rotation_held_from_ns=sweep_end_ns)[0]
+            T = C @ heading @ T
         lin, ang = twist.linear, twist.angular
         return PoseEstimate(
             stamp_ns, T, np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z])
@@ -370,8 +373,7 @@ class LivePipeline:
             )
             return
         result = self._odometry.process(sweep)
-        self._heading_transform = self._odometry.heading.latest_transform
-        self._correction = result.correction
+        self._latest = (result.correction, sweep.t1_ns, self._odometry.heading.latest_transform)
         self.latest_health = result.health
         self.sweeps_processed += 1
         try:

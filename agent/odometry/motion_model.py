@@ -32,9 +32,13 @@ def correction_matrix(xi: FloatArray, pivot: FloatArray, s: float = 1.0) -> Floa
     return D
 
 
-def correction_matrices(xi: FloatArray, pivot: FloatArray, s: FloatArray) -> FloatArray:
-    """``D(s)`` for many ``s`` at once: ``(M, 4, 4)``."""
-    R = Rotation.from_rotvec(s[:, None] * xi[None, :3]).as_matrix()
+def correction_matrices(
+    xi: FloatArray, pivot: FloatArray, s: FloatArray, s_rotation: FloatArray | None = None
+) -> FloatArray:
+    """``D(s)`` for many ``s`` at once: ``(M, 4, 4)``; with ``s_rotation``, the rotation grown
+    to those fractions instead (the translation to ``s``)."""
+    s_rot = s if s_rotation is None else s_rotation
+    R = Rotation.from_rotvec(s_rot[:, None] * xi[None, :3]).as_matrix()
     D = np.broadcast_to(np.eye(4), (s.size, 4, 4)).copy()
     D[:, :3, :3] = R
     D[:, :3, 3] = pivot - R @ pivot + s[:, None] * xi[None, 3:]
@@ -66,7 +70,15 @@ class SweepCorrection:
             (np.asarray(t_ns, dtype=np.float64) - self.t0_ns) / span, 0.0, MAX_EXTRAPOLATION
         )
 
-    def corrections_at(self, t_ns: npt.ArrayLike) -> FloatArray:
-        """``D(s(t))·C_start`` at the given times, ``(M, 4, 4)``."""
+    def corrections_at(
+        self, t_ns: npt.ArrayLike, rotation_held_from_ns: int | None = None
+    ) -> FloatArray:
+        """``D(s(t))·C_start`` at the given times, ``(M, 4, 4)``. With ``rotation_held_from_ns``
+        (live, past the sweep's last beam) the rotation stops growing there and only the
+        translation is extrapolated: RO's velocity bias persists, but carrying a sweep's
+        rotation rate on turned the worst live orientation 0.30° off instead of 0.21°."""
         s = np.atleast_1d(self.fraction(t_ns))
-        return correction_matrices(self.xi, self.pivot, s) @ self.C_start
+        s_rotation = None
+        if rotation_held_from_ns is not None:
+            s_rotation = np.minimum(s, self.fraction(rotation_held_from_ns))
+        return correction_matrices(self.xi, self.pivot, s, s_rotation) @ self.C_start

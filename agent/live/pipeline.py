@@ -394,15 +394,21 @@ class LivePipeline:
 
     def _republish_smoothed(self) -> None:
         """Re-solve the newest knots (``LidarOdometry.smooth_recent``) and send the intervals
-        it moved again as ``/tam/path``."""
+        it moved again as ``/tam/path``. A failure costs only these updates: the flight's
+        odometry does not depend on them."""
         started = time.thread_time()
-        smoothing = self._odometry.smooth_recent()
-        if smoothing is None:
-            return
-        self.smoothing_runs += 1
         try:
+            smoothing = self._odometry.smooth_recent()
+            if smoothing is None:
+                return
+            self.smoothing_runs += 1
             updates = self._smoothed.updates(smoothing)
-            self.last_smoothing_ms = (time.thread_time() - started) * 1e3
+        except Exception:
+            self.worker_errors += 1
+            logger.exception("live smoothing failed")
+            return
+        self.last_smoothing_ms = (time.thread_time() - started) * 1e3
+        try:
             for stamps_ns, T_odom_base in updates:
                 self.smoothing_republished += 1
                 self.on_path(RefinedPath(stamps_ns, T_odom_base))

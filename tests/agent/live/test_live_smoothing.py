@@ -13,6 +13,7 @@ import pytest
 from agent.live.log_replay import replay_log
 from agent.live.pipeline import LivePipeline, PoseEstimate, RefinedPath
 from agent.odometry.config import TamConfig
+from agent.odometry.tracker import LidarOdometry
 from agent.sim.runner import write_sim_log
 from server.flights.trajectory import merge_refined
 from shared import se3
@@ -37,9 +38,14 @@ def _replay(log: Path, config: TamConfig) -> Published:
 
 
 @pytest.fixture(scope="module")
-def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Published, Published]:
-    log = tmp_path_factory.mktemp("live-smoothing") / "orbit-4.mcap"
-    write_sim_log("orbit", DURATION_S, 4, log, progress=False)
+def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("live-smoothing") / "orbit-4.mcap"
+    write_sim_log("orbit", DURATION_S, 4, path, progress=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def flights(log: Path) -> tuple[Published, Published]:
     return _replay(log, OFF), _replay(log, ON)
 
 
@@ -103,3 +109,22 @@ def test_re_solved_paths_move_poses_over_published_intervals(
     np.testing.assert_array_equal(t_on, t_off)
     moved_m = np.linalg.norm(se3.relative(T_off, T_on)[:, :3, 3], axis=1)
     assert 1e-4 < moved_m.max() < 0.1
+
+
+def test_a_failing_re_solve_costs_only_its_updates(
+    log: Path, flights: tuple[Published, Published], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A re-solve that raises is counted and logged; the flight's poses and forward paths go on
+    exactly as without re-solves."""
+
+    def broken(self: LidarOdometry) -> None:
+        raise np.linalg.LinAlgError("singular")
+
+    monkeypatch.setattr(LidarOdometry, "smooth_recent", broken)
+    off, _ = flights
+    failing = _replay(log, ON)
+    assert failing.pipeline is not None and failing.pipeline.smoothing_runs == 0
+    assert failing.pipeline.worker_errors == failing.pipeline.sweeps_processed // EVERY
+    assert len(failing.paths) == len(off.paths)
+    assert all(_same_path(a, b) for (_, a), (_, b) in zip(failing.paths, off.paths, strict=True))
+    assert len(failing.poses) == len(off.poses)

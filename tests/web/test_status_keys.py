@@ -7,6 +7,7 @@ import re
 from agent.live.monitor import SensorMonitor
 from agent.live.status import AgentCounters, SystemLoad, build_status
 from agent.odometry.tracker import SweepHealth
+from shared import msgs
 from web import STATIC_DIR
 
 
@@ -17,16 +18,21 @@ def _page_keys() -> set[str]:
     return set(re.findall(r':\s*"([a-z_]+\.[a-z_]+)"', block.group(1)))
 
 
-def test_every_key_the_page_reads_is_published_by_the_agent() -> None:
-    status = build_status(
+def _status(counters: AgentCounters) -> msgs.DiagnosticArray:
+    """The agent's status after a sweep, with these counters."""
+    return build_status(
         1_767_225_600_000_000_000,
         "d1",
         SensorMonitor(),
         {},
         SweepHealth(120, 0.01, 0, False, 40.0),
-        AgentCounters(0, 0, 0, True, 0, 0, 3),
+        counters,
         SystemLoad(12.0, 300.0),
     )
+
+
+def test_every_key_the_page_reads_is_published_by_the_agent() -> None:
+    status = _status(AgentCounters(0, 0, 0, True, 0, 0, 3))
     published = {f"{s.name}.{kv.key}" for s in status.status for kv in s.values}
     wanted = _page_keys()
     assert len(wanted) >= 8
@@ -34,15 +40,7 @@ def test_every_key_the_page_reads_is_published_by_the_agent() -> None:
 
 
 def test_the_odometry_status_carries_the_live_re_solves() -> None:
-    status = build_status(
-        1_767_225_600_000_000_000,
-        "d1",
-        SensorMonitor(),
-        {},
-        SweepHealth(120, 0.01, 0, False, 40.0),
-        AgentCounters(0, 0, 0, True, 0, 0, 30, resolves=14, resolve_ms=9.5),
-        SystemLoad(12.0, 300.0),
-    )
+    status = _status(AgentCounters(0, 0, 0, True, 0, 0, 30, resolves=14, resolve_ms=9.5))
     (odometry,) = [s for s in status.status if s.name == "odometry"]
     values = {kv.key: kv.value for kv in odometry.values}
     assert (values["resolves"], float(values["resolve_ms"])) == ("14", 9.5)

@@ -231,8 +231,9 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
     T_live = live_poses(result, ro_stamps, ro_T, data)
     live = live_replay(raw)
     settled = exposures <= live.last_knot_ns  # the log ends before a sweep settles the rest
+    t_after, T_after = live.merged()
     after_flight = [
-        tagging.tag_image(*live.merged(), int(e), T_base_camera) for e in exposures[settled]
+        tagging.tag_image(t_after, T_after, int(e), T_base_camera) for e in exposures[settled]
     ]
     in_flight = [
         tagging.tag_image(
@@ -251,7 +252,7 @@ def run_seed(seed: int, duration_s: float, every_s: float, workdir: Path) -> lis
             seed,
             after_flight,
             truth[settled],
-            flight_max_m(*live.merged(), until_ns=live.last_knot_ns),
+            flight_max_m(t_after, T_after, until_ns=live.last_knot_ns),
         ),
         _row(IN_FLIGHT, seed, in_flight, truth[settled], float("nan")),
         row("ground truth 50 Hz (interpolation only)", gt_stamps, T_gt),

@@ -50,6 +50,7 @@ from server.inspection import ExportImage, ZipEntry
 from server.inspection.readme import POSES_LIVE, POSES_REFINED
 from shared import camera, msgs, se3, tagging
 from shared.cdr_fields import odometry_stamp_pose
+from shared.timeutil import NS_PER_S
 from shared.topics import (
     TOPIC_CAMERA,
     TOPIC_IMAGE_TAG,
@@ -65,7 +66,7 @@ IMAGE_TAG_TYPE = TOPIC_TYPES[TOPIC_IMAGE_TAG]
 POSE_WAIT_S = 1.0
 """A live image waits this long for a pose after its exposure before it is tagged anyway."""
 QUEUE_SIZE = 64
-KEEP_PATHS_NS = 240 * 1_000_000_000
+KEEP_PATHS_NS = 240 * NS_PER_S
 """Refined paths kept per drone: those ending within 4 min of the newest one. The agent sends
 an interval again while its live re-solve still moves it (the newest 3 min of sweeps,
 ``mapping.live_smoothing_window``), so a path may cover time the 60 s pose history has let go."""

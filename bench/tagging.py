@@ -37,10 +37,11 @@ import numpy as np
 
 from agent.evaluation.alignment import align_origin, align_se3
 from agent.live.log_replay import replay_log
-from agent.live.pipeline import PoseEstimate, RefinedPath
+from agent.live.pipeline import POSE_RATE_SWEEPS, PoseEstimate, RefinedPath
 from agent.odometry.config import TamConfig
 from agent.odometry.gyro import GyroTrack
 from agent.odometry.heading_blend import HeadingBlend
+from agent.odometry.motion_model import RecentRates
 from agent.odometry.pose_track import PoseTrack
 from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import ProcessResult, process_log
@@ -116,8 +117,8 @@ def live_poses(
     result: ProcessResult, ro_stamps_ns: np.ndarray, ro_T: np.ndarray, data: RawLogData
 ) -> np.ndarray:
     """The poses the live agent would have published: each RO sample corrected with the latest
-    sweep correction already available then (extrapolated past its knot, as ``LivePipeline``
-    does), a sweep being available once its last scan is in and it has been processed (its CPU
+    sweep correction already available then (extrapolated past its knot at the last sweeps'
+    mean rate, as ``LivePipeline`` does), a sweep being available once its last scan is in and it has been processed (its CPU
     time: the wall time swings with whatever else the machine runs), and the
     odometry's heading blend held as it was at that sweep's end (``latest_transform``)."""
     knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
@@ -126,6 +127,8 @@ def live_poses(
     ready = knots + half_sweep + READOUT_NS + processing.astype(np.int64)
     which = np.searchsorted(ready, ro_stamps_ns, side="right") - 1
     blend = heading_blend(data, result)
+    recent = RecentRates(POSE_RATE_SWEEPS)
+    rates = [recent.add(s.correction) for s in result.sweeps]
     out = ro_T.copy()
     for k in np.unique(which[which >= 0]):
         sel = which == k
@@ -135,7 +138,7 @@ def live_poses(
         ]
         G = blend.transform_at(int(t_ref))
         correction = result.sweeps[int(k)].correction
-        C = correction.corrections_at(ro_stamps_ns[sel], rotation_held_from_ns=int(sweep_end))
+        C = correction.corrections_at(ro_stamps_ns[sel], int(sweep_end), rates[int(k)])
         out[sel] = C @ (G @ ro_T[sel])
     return out
 

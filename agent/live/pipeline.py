@@ -36,7 +36,7 @@ from agent.lidar.sweeps import Scan, Sweep, SweepAssembler
 from agent.live.cloud import SWEEP_VOXEL_M
 from agent.live.smoothed_paths import SmoothedPaths
 from agent.odometry.config import TamConfig
-from agent.odometry.motion_model import SweepCorrection
+from agent.odometry.motion_model import RecentRates, SweepCorrection
 from agent.odometry.tracker import LidarOdometry, SweepHealth, SweepResult
 from shared import conversions as conv
 from shared import msgs
@@ -63,6 +63,9 @@ PREVIEW_MIN_SCANS = 30
 """A sweep kept for the calibration preview is a whole half turn (~40 scans), not a first
 partial one."""
 _POLL_S = 0.2
+POSE_RATE_SWEEPS = 3
+"""``/tam/pose`` extrapolates the latest correction at the mean translation rate of this many
+sweeps (:class:`agent.odometry.motion_model.RecentRates`)."""
 PATH_PERIOD_NS = 20_000_000
 """Refined poses at 50 Hz (every other 100 Hz RO sample), as ``/tam/pose``."""
 PATH_MIN_GAP_NS = 5_000_000
@@ -135,6 +138,18 @@ class SweepSnapshot:
 
 
 @dataclass(frozen=True, slots=True)
+class _LatestCorrection:
+    """The last sweep's correction as ``/tam/pose`` carries it on: held in rotation from the
+    sweep's last beam, its translation going on at the recent sweeps' mean rate, RO's heading
+    blended as the odometry had it there (``HeadingBlend.latest_transform``)."""
+
+    correction: SweepCorrection
+    sweep_end_ns: int
+    heading: FloatArray
+    translation_rate_m_per_ns: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
 class _Encoder:
     stamp_ns: int
     raw_rad: float
@@ -198,9 +213,9 @@ class LivePipeline:
         self._thread = threading.Thread(target=self._work, name="tam-odometry", daemon=True)
         self._stopping = threading.Event()
         self._lock = threading.Lock()
-        self._latest: tuple[SweepCorrection, int, FloatArray] | None = None
-        """The last sweep's correction, its last beam's stamp and the heading blend held there
-        (``HeadingBlend.latest_transform``); replaced whole, so safe to read unlocked."""
+        self._latest: _LatestCorrection | None = None
+        """What :meth:`corrected` applies; replaced whole, so safe to read unlocked."""
+        self._rates = RecentRates(POSE_RATE_SWEEPS)
         self.latest_health: SweepHealth | None = None
         self.sweeps_processed = 0
         self.sweeps_dropped = 0
@@ -258,9 +273,10 @@ class LivePipeline:
         latest = self._latest
         T = T_odom_base_ro
         if latest is not None:
-            correction, sweep_end_ns, heading = latest
-            C = correction.corrections_at(stamp_ns, rotation_held_from_ns=sweep_end_ns)[0]
-            T = C @ heading @ T
+            C = latest.correction.corrections_at(
+                stamp_ns, latest.sweep_end_ns, latest.translation_rate_m_per_ns
+            )[0]
+            T = C @ latest.heading @ T
         lin, ang = twist.linear, twist.angular
         return PoseEstimate(
             stamp_ns, T, np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z])
@@ -373,7 +389,12 @@ class LivePipeline:
             )
             return
         result = self._odometry.process(sweep)
-        self._latest = (result.correction, sweep.t1_ns, self._odometry.heading.latest_transform)
+        self._latest = _LatestCorrection(
+            result.correction,
+            sweep.t1_ns,
+            self._odometry.heading.latest_transform,
+            self._rates.add(result.correction),
+        )
         self.latest_health = result.health
         self.sweeps_processed += 1
         try:

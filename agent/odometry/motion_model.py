@@ -70,15 +70,54 @@ class SweepCorrection:
             (np.asarray(t_ns, dtype=np.float64) - self.t0_ns) / span, 0.0, MAX_EXTRAPOLATION
         )
 
+    @property
+    def translation_rate_m_per_ns(self) -> FloatArray:
+        """How fast the correction's translation grows between its knots (odom frame, m/ns)."""
+        return self.xi[3:] / max(self.t1_ns - self.t0_ns, 1)
+
     def corrections_at(
-        self, t_ns: npt.ArrayLike, rotation_held_from_ns: int | None = None
+        self,
+        t_ns: npt.ArrayLike,
+        rotation_held_from_ns: int | None = None,
+        translation_rate_m_per_ns: FloatArray | None = None,
     ) -> FloatArray:
         """``D(s(t))·C_start`` at the given times, ``(M, 4, 4)``. With ``rotation_held_from_ns``
         (live, past the sweep's last beam) the rotation stops growing there and only the
         translation is extrapolated: RO's velocity bias persists, but carrying a sweep's
-        rotation rate on turned the worst live orientation 0.30° off instead of 0.21°."""
+        rotation rate on turned the worst live orientation 0.30° off instead of 0.21°. With
+        ``translation_rate_m_per_ns`` too, the translation goes on from there at that rate
+        instead of this sweep's (:class:`RecentRates`)."""
         s = np.atleast_1d(self.fraction(t_ns))
-        s_rotation = None
-        if rotation_held_from_ns is not None:
-            s_rotation = np.minimum(s, self.fraction(rotation_held_from_ns))
-        return correction_matrices(self.xi, self.pivot, s, s_rotation) @ self.C_start
+        if rotation_held_from_ns is None:
+            return correction_matrices(self.xi, self.pivot, s) @ self.C_start
+        s_held = self.fraction(rotation_held_from_ns)
+        if translation_rate_m_per_ns is None:
+            D = correction_matrices(self.xi, self.pivot, s, np.minimum(s, s_held))
+            return D @ self.C_start
+        D = correction_matrices(self.xi, self.pivot, np.minimum(s, s_held))
+        past_ns = np.maximum(s - s_held, 0.0) * max(self.t1_ns - self.t0_ns, 1)
+        D[:, :3, 3] += past_ns[:, None] * translation_rate_m_per_ns[None, :]
+        return D @ self.C_start
+
+
+class RecentRates:
+    """The translation rate of the last ``sweeps`` corrections, averaged: what ``/tam/pose``
+    carries the latest correction on at. A sweep's own rate also holds whatever jump it made
+    (a snap back onto the map, noise where the scene is weak), and past its knot the live pose
+    would go on jumping at that rate; over 31 simulated orbits the mean of the last 3 took the
+    first live tag's worst error from 13.9 to 11.7 cm (``bench/tagging.py``)."""
+
+    def __init__(self, sweeps: int) -> None:
+        self.sweeps = sweeps
+        self._rates: list[FloatArray] = []
+        self._last_knot_ns: int | None = None
+
+    def add(self, correction: SweepCorrection) -> FloatArray:
+        """Take the next correction in; returns the mean rate (m/ns). A correction that does not
+        start at the previous one's knot (the odometry restarted) starts the average again."""
+        if self._last_knot_ns is not None and correction.t0_ns != self._last_knot_ns:
+            self._rates.clear()
+        self._last_knot_ns = correction.t1_ns
+        kept = self._rates[max(len(self._rates) - self.sweeps + 1, 0) :]
+        self._rates = [*kept, correction.translation_rate_m_per_ns]
+        return np.mean(self._rates, axis=0)

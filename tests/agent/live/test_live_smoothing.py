@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from agent.live.log_replay import replay_log
-from agent.live.pipeline import LivePipeline, PoseEstimate, RefinedPath
+from agent.live.pipeline import POSE_RATE_SWEEPS, LivePipeline, PoseEstimate, RefinedPath
 from agent.odometry.config import TamConfig
 from agent.odometry.tracker import LidarOdometry
 from agent.sim.runner import write_sim_log
 from server.flights.trajectory import merge_refined
-from shared import se3
+from shared import msgs, se3
+from shared.timeutil import NS_PER_S
 
 DURATION_S = 24.0
 EVERY = 5
@@ -128,3 +129,23 @@ def test_a_failing_re_solve_costs_only_its_updates(
     assert len(failing.paths) == len(off.paths)
     assert all(_same_path(a, b) for (_, a), (_, b) in zip(failing.paths, off.paths, strict=True))
     assert len(failing.poses) == len(off.poses)
+
+
+def test_tam_pose_carries_the_latest_correction_on_at_the_last_sweeps_mean_rate(
+    flights: tuple[Published, Published],
+) -> None:
+    """Past the latest sweep's end ``/tam/pose`` moves, on top of RO, at the mean translation
+    rate of the last ``POSE_RATE_SWEEPS`` corrections, not at the latest one's alone (which also
+    holds whatever jump that sweep made)."""
+    pipeline = flights[1].pipeline  # re-solving: the odometry keeps every correction
+    assert pipeline is not None
+    recent = list(pipeline._odometry.corrections)[-POSE_RATE_SWEEPS:]
+    mean_rate = np.mean([c.translation_rate_m_per_ns for c in recent], axis=0)
+    own_rate = recent[-1].translation_rate_m_per_ns
+    half_s = NS_PER_S // 2
+    assert np.linalg.norm(own_rate - mean_rate) * half_s > 1e-4  # the two differ here
+    end_ns = recent[-1].t1_ns + (recent[-1].t1_ns - recent[-1].t0_ns) // 2
+    T_ro = se3.from_rotvec_translation([0.0, 0.0, 0.3], [4.0, -2.0, 5.0])
+    a, b = (pipeline.corrected(end_ns + k * half_s, T_ro, msgs.Twist()).T_odom_base for k in (1, 2))
+    np.testing.assert_allclose(a[:3, :3], b[:3, :3], atol=1e-15)  # the rotation held
+    np.testing.assert_allclose(b[:3, 3] - a[:3, 3], mean_rate * half_s, atol=1e-9)

@@ -108,6 +108,8 @@ class RecentRates:
     first live tag's worst error from 13.9 to 11.7 cm (``bench/tagging.py``)."""
 
     def __init__(self, sweeps: int) -> None:
+        if sweeps < 1:
+            raise ValueError(f"RecentRates needs at least one sweep, got {sweeps}")
         self.sweeps = sweeps
         self._rates: list[FloatArray] = []
         self._last_knot_ns: int | None = None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agent.odometry.motion_model import MAX_EXTRAPOLATION, RecentRates, SweepCorrection
 from shared import se3
@@ -87,3 +88,5 @@ def test_recent_rates_average_the_last_sweeps_and_start_again_after_a_gap() -> N
     single.add(_at_rate(0, [0.001, 0.0, 0.0]))
     last = single.add(_at_rate(KNOT_NS, [0.0, 0.0, 0.004]))
     np.testing.assert_allclose(last * KNOT_NS, [0.0, 0.0, 0.004], atol=1e-15)
+    with pytest.raises(ValueError, match="at least one sweep"):
+        RecentRates(0)

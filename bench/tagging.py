@@ -118,9 +118,10 @@ def live_poses(
 ) -> np.ndarray:
     """The poses the live agent would have published: each RO sample corrected with the latest
     sweep correction already available then (extrapolated past its knot at the last sweeps'
-    mean rate, as ``LivePipeline`` does), a sweep being available once its last scan is in and it has been processed (its CPU
-    time: the wall time swings with whatever else the machine runs), and the
-    odometry's heading blend held as it was at that sweep's end (``latest_transform``)."""
+    mean rate, as ``LivePipeline`` does), a sweep being available once its last scan is in and
+    it has been processed (its CPU time: the wall time swings with whatever else the machine
+    runs), and the odometry's heading blend held as it was at that sweep's end
+    (``latest_transform``)."""
     knots = np.array([s.correction.t1_ns for s in result.sweeps], dtype=np.int64)
     half_sweep = np.diff(knots, prepend=knots[0] - int(np.median(np.diff(knots)))) // 2
     processing = np.array([s.health.processing_cpu_ms for s in result.sweeps]) * 1e6

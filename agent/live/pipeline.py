@@ -3,8 +3,8 @@
 
 :meth:`LivePipeline.feed` runs in the flight loop and never waits on odometry: each RO sample
 becomes a corrected pose at once (the latest correction applied to RO with its heading blended
-as last blended, its translation extrapolated and its rotation held from the sweep's last beam
-on), while scans,
+as last blended, its rotation held from the sweep's last beam on and its translation going on
+at the last sweeps' mean rate), while scans,
 encoder, RO and gyro samples go through one bounded queue to a single worker thread that
 assembles and matches sweeps.
 

@@ -32,13 +32,9 @@ def correction_matrix(xi: FloatArray, pivot: FloatArray, s: float = 1.0) -> Floa
     return D
 
 
-def correction_matrices(
-    xi: FloatArray, pivot: FloatArray, s: FloatArray, s_rotation: FloatArray | None = None
-) -> FloatArray:
-    """``D(s)`` for many ``s`` at once: ``(M, 4, 4)``; with ``s_rotation``, the rotation grown
-    to those fractions instead (the translation to ``s``)."""
-    s_rot = s if s_rotation is None else s_rotation
-    R = Rotation.from_rotvec(s_rot[:, None] * xi[None, :3]).as_matrix()
+def correction_matrices(xi: FloatArray, pivot: FloatArray, s: FloatArray) -> FloatArray:
+    """``D(s)`` for many ``s`` at once: ``(M, 4, 4)``."""
+    R = Rotation.from_rotvec(s[:, None] * xi[None, :3]).as_matrix()
     D = np.broadcast_to(np.eye(4), (s.size, 4, 4)).copy()
     D[:, :3, :3] = R
     D[:, :3, 3] = pivot - R @ pivot + s[:, None] * xi[None, 3:]
@@ -90,10 +86,9 @@ class SweepCorrection:
         s = np.atleast_1d(self.fraction(t_ns))
         if rotation_held_from_ns is None:
             return correction_matrices(self.xi, self.pivot, s) @ self.C_start
-        s_held = self.fraction(rotation_held_from_ns)
         if translation_rate_m_per_ns is None:
-            D = correction_matrices(self.xi, self.pivot, s, np.minimum(s, s_held))
-            return D @ self.C_start
+            translation_rate_m_per_ns = self.translation_rate_m_per_ns
+        s_held = self.fraction(rotation_held_from_ns)
         D = correction_matrices(self.xi, self.pivot, np.minimum(s, s_held))
         past_ns = np.maximum(s - s_held, 0.0) * max(self.t1_ns - self.t0_ns, 1)
         D[:, :3, 3] += past_ns[:, None] * translation_rate_m_per_ns[None, :]

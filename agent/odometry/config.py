@@ -79,6 +79,24 @@ class MatchingConfig(_Section):
     point_sigma_m: float = Field(0.02, description="σ of a point-to-line/plane residual")
     prior_sigma_rad: float = Field(0.02, description="RO prior: rotation increment σ per sweep")
     prior_sigma_m: float = Field(0.1, description="RO prior: translation increment σ per sweep")
+    rate_prior_sigma_m: float = Field(
+        0.005,
+        ge=0.0,
+        description="rate prior (beyond the thesis): each sweep's correction is expected to grow "
+        "at the previous sweep's rate, within this σ (m per sweep); RO's velocity errors are "
+        "slow biases, so where the scene fixes a direction weakly the estimate follows that "
+        "rate instead of sliding, and where it fixes none it carries the rate on instead of "
+        "RO's drift (0: off, RO's motion there, as the thesis)",
+    )
+    rate_prior_sigma_rad: float = Field(
+        1e-3, gt=0.0, description="...and of its rotation (rad per sweep)"
+    )
+    rate_prior_gate_sigma: float = Field(
+        4.0,
+        gt=0.0,
+        description="the data and the rate prior disagreeing beyond this many σ (Mahalanobis, "
+        "both uncertainties): the data win alone (a snap back onto the map after a drift)",
+    )
     redeskew_first_sweep: bool = Field(
         True,
         description="re-deskew the first sweep at the correction's rate measured after it (else "

@@ -5,7 +5,8 @@ Residuals are point-to-line distances (corners) and point-to-plane distances (su
 point moved by its own time fraction ``s`` (deskew). A Gaussian prior pulls ξ toward 0 (= trust
 RO's motion over the sweep). Directions the scene does not constrain are found from the
 eigenvalues of the data's normal equations; there ξ keeps RO (its component is set to 0) instead
-of drifting.
+of drifting. The solution is then fused with the rate prior (agent/odometry/rate_prior.py), if
+given and not gated out.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from agent.odometry.config import MatchingConfig
 from agent.odometry.correspondences import Geometry, PlaneTarget, TargetCloud
+from agent.odometry.rate_prior import RatePrior
 
 FloatArray = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
@@ -129,8 +131,10 @@ def solve_correction(
     xi_init: FloatArray | None = None,
     rounds: int | None = None,
     with_factors: bool = False,
+    rate_prior: RatePrior | None = None,
 ) -> SolveResult:
-    """Estimate ξ by iterating correspondence search and robust Gauss-Newton steps."""
+    """Estimate ξ by iterating correspondence search and robust Gauss-Newton steps, then fuse
+    it with ``rate_prior`` (the factors are carried to the fused ξ)."""
     xi = np.zeros(6) if xi_init is None else xi_init.astype(np.float64).copy()
     prior = np.diag([1.0 / config.prior_sigma_rad**2] * 3 + [1.0 / config.prior_sigma_m**2] * 3)
     degenerate = 0
@@ -139,6 +143,7 @@ def solve_correction(
     min_eig = float("nan")
     xi_searched: FloatArray | None = None
     last: tuple[_LastRows, FloatArray, FloatArray | None, FloatArray] | None = None
+    information = prior
     for _ in range(config.correspondence_rounds if rounds is None else rounds):
         if xi_searched is not None and _small(xi - xi_searched):
             break  # the pose hardly moved: the same correspondences would be found again
@@ -184,8 +189,14 @@ def solve_correction(
             weak_basis: FloatArray | None = eigvec[:, weak] if degenerate else None
             last = (_LastRows(r, J, keep), info, weak_basis, np.asarray(step, dtype=np.float64))
             xi = xi + step
+            information = H_data + prior
             if np.linalg.norm(step[:3]) < 1e-6 and np.linalg.norm(step[3:]) < 1e-5:
                 break
+    if rate_prior is not None and last is not None:
+        fused = rate_prior.fusion_step(xi, information)
+        if fused is not None:
+            xi = xi + fused
+            last = (*last[:3], last[3] + fused)
     factors: tuple[TargetFactor, ...] = ()
     if with_factors and last is not None:  # the last iteration's rows are the last search's
         s_all = np.concatenate([corners.s[lines.index], surfaces.s[planes.index]])

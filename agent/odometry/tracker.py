@@ -50,6 +50,7 @@ from agent.odometry.pose_graph import (
 from agent.odometry.pose_graph import assemble as assemble_graph
 from agent.odometry.pose_graph import solve as solve_pose_graph
 from agent.odometry.pose_track import PoseTrack
+from agent.odometry.rate_prior import RatePrior
 from agent.odometry.solver import SolveResult, SourcePoints, solve_correction
 from agent.odometry.sweep_poses import SweepPoses
 from shared.voxel import voxel_first_indices
@@ -419,6 +420,7 @@ class LidarOdometry:
                 pivot,
                 cfg.matching,
                 with_factors=self._keeps_graph,
+                rate_prior=self._rate_prior(span, pivot),
             )
             xi = result.xi
 
@@ -478,6 +480,16 @@ class LidarOdometry:
             processing_ms=elapsed_ms,
         )
         return SweepResult(sweep.index, correction, T_end_final, cloud_odom, health)
+
+    def _rate_prior(self, span_ns: int, pivot: FloatArray) -> RatePrior | None:
+        """The previous correction's rate carried over this sweep's ``span_ns`` to its ``pivot``;
+        None: off, no previous rate yet, or the first sweep still to be re-deskewed."""
+        m = self.config.matching
+        if not self.corrections or self._bootstrap or m.rate_prior_sigma_m == 0.0:
+            return None
+        previous = self.corrections[-1]
+        ratio = span_ns / max(previous.t1_ns - previous.t0_ns, 1)
+        return RatePrior.carried(previous.xi, ratio, twist_transport(previous.pivot, pivot), m)
 
     @property
     def _keeps_graph(self) -> bool:

@@ -7,21 +7,13 @@ import itertools
 
 import numpy as np
 
-from agent.lidar.encoder import EncoderTrack
-from agent.lidar.sweeps import SweepAssembler
 from agent.odometry.config import TamConfig
 from agent.odometry.motion_model import SweepCorrection
 from agent.odometry.pose_graph import solve
-from agent.odometry.tracker import LidarOdometry, RecentSmoothing
+from agent.odometry.tracker import LidarOdometry
 from shared import se3
-from tests.agent.odometry.room import START_NS, T_BASE_MOUNT, simulate_scans
-from tests.agent.odometry.test_pose_graph import (
-    CORRIDOR,
-    OUT_AND_BACK_S,
-    RO_DRIFT_X_M_S,
-    _corridor_truth,
-    loop_closure_graph,
-)
+from tests.agent.odometry.corridor import corridor_truth, fly_the_corridor
+from tests.agent.odometry.test_pose_graph import loop_closure_graph
 
 NO_RELEVELING = {"leveling": {"hindsight": False}}
 """Live smoothing does not re-level the frame (the live map would have to turn with it)."""
@@ -44,38 +36,6 @@ def test_held_knots_stay_where_they_are_held() -> None:
     assert delta[6, 4] > 0.005
 
 
-def _corridor_run(
-    config: TamConfig, keep_all: bool, smooth_every: int = 0
-) -> tuple[LidarOdometry, np.ndarray, list[RecentSmoothing]]:
-    """The out-and-back corridor of ``test_pose_graph`` (RO drifting 1.5 cm/s along x, which
-    nothing fixes mid-corridor); returns the odometry, its knot stamps and the live re-solves
-    made every ``smooth_every`` sweeps (none: 0)."""
-    n_scans = int(2 * OUT_AND_BACK_S * 40) + 10
-    scans, enc_t, enc_raw = simulate_scans(
-        _corridor_truth, n_scans, noise_m=0.005, seed=5, room=CORRIDOR
-    )
-    encoder = EncoderTrack()
-    encoder.append(enc_t, enc_raw)
-    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
-    odom = LidarOdometry(config, keep_all_corrections=keep_all)
-    ro_t = START_NS + np.arange(0, int((2 * OUT_AND_BACK_S + 1) * 1e9), 10_000_000)
-    drift = se3.from_rotvec_translation(
-        np.zeros((ro_t.size, 3)), np.outer((ro_t - START_NS) / 1e9, [RO_DRIFT_X_M_S, 0, 0])
-    )
-    odom.ro.append(ro_t, se3.compose(drift, _corridor_truth(ro_t)))
-    runs: list[RecentSmoothing] = []
-    processed = 0
-    for sweep in (s for scan in scans for s in assembler.add_scan(scan)):
-        if odom.ready_for(sweep):
-            odom.process(sweep)
-            processed += 1
-            if smooth_every and processed % smooth_every == 0:
-                run = odom.smooth_recent()
-                if run is not None:
-                    runs.append(run)
-    return odom, np.array([c.t1_ns for c in odom.corrections]), runs
-
-
 def _poses(
     corrections: list[SweepCorrection], odom: LidarOdometry, stamps_ns: np.ndarray
 ) -> np.ndarray:
@@ -92,11 +52,11 @@ def test_a_live_re_solve_is_tam_process_hindsight_and_leaves_the_forward_pass() 
     (without re-leveling): the corridor's drift goes back where it came in. The live odometry's
     own corrections — its map, its next prediction, ``/tam/pose`` — stay the forward pass's."""
     config = TamConfig.model_validate(NO_RELEVELING)
-    offline, knots, _ = _corridor_run(config, keep_all=True)
-    live, live_knots, _ = _corridor_run(config, keep_all=False)
+    offline, knots, _ = fly_the_corridor(config, keep_all=True)
+    live, live_knots, _ = fly_the_corridor(config, keep_all=False)
     np.testing.assert_array_equal(live_knots, knots)
     forward = live.corrected_poses(knots)
-    x_true = _corridor_truth(knots)[:, 0, 3]
+    x_true = corridor_truth(knots)[:, 0, 3]
     assert np.abs(forward[:, 0, 3] - x_true).max() > 0.08  # the drift got in
 
     smoothing = live.smooth_recent()
@@ -115,13 +75,13 @@ def test_a_short_window_holds_the_older_knots_where_it_left_them() -> None:
     window keeps the move of the last re-solve that had it, the matches on held knots only are
     let go, and the result is not the whole flight's solve."""
     config = TamConfig.model_validate({**NO_RELEVELING, "mapping": {"live_smoothing_window": 6}})
-    odom, _, runs = _corridor_run(config, keep_all=False, smooth_every=3)
+    odom, _, runs = fly_the_corridor(config, keep_all=False, smooth_every=3)
     assert len(runs) >= 4 and runs[-1].start > 0
     for before, after in itertools.pairwise(runs):
         np.testing.assert_array_equal(after.moves[: after.start], before.moves[: after.start])
         assert len(after.moves) == len(before.moves) + 3
     assert all(t.last_node >= runs[-1].start for t in odom._graph_terms)
-    whole, _, _ = _corridor_run(TamConfig.model_validate(NO_RELEVELING), keep_all=False)
+    whole, _, _ = fly_the_corridor(TamConfig.model_validate(NO_RELEVELING), keep_all=False)
     everything = whole.smooth_recent()
     assert everything is not None
     assert np.abs(runs[-1].moves - everything.moves[: len(runs[-1].moves)]).max() > 1e-4

@@ -12,6 +12,7 @@ from agent.odometry.config import MappingConfig, TamConfig
 from agent.odometry.pose_graph import FIXED_TARGET, GraphFactor, solve, twist_transport
 from agent.odometry.tracker import LidarOdometry
 from shared import se3
+from tests.agent.odometry.corridor import fly_the_corridor, x_error_m
 from tests.agent.odometry.room import START_NS, T_BASE_MOUNT, simulate_scans
 from tests.agent.odometry.test_odometry import ro, truth
 
@@ -128,48 +129,29 @@ def test_each_sweep_is_a_node_tied_to_what_it_was_matched_against() -> None:
     np.testing.assert_array_equal(odom.corrected_poses(knots), smoothed)
 
 
-CORRIDOR = (np.array([-35.0, -2.0, 0.0]), np.array([40.0, 2.0, 4.0]))
-"""A 75 m corridor: from its middle both end walls are beyond the laser's 30 m."""
-OUT_AND_BACK_S = 9.0
-RO_DRIFT_X_M_S = 0.015
-
-
-def _corridor_truth(t_ns: np.ndarray) -> np.ndarray:
-    """From 8 m off the end wall 24 m down the corridor and back, yawing a little."""
-    dt = (np.asarray(t_ns, dtype=np.float64) - START_NS) / 1e9
-    x = -27.0 + 24.0 * (1.0 - np.cos(np.pi * dt / OUT_AND_BACK_S)) / 2.0
-    rotvec = np.zeros((dt.size, 3))
-    rotvec[:, 2] = 0.05 * np.sin(dt)
-    return se3.from_rotvec_translation(
-        rotvec, np.column_stack([x, np.full_like(x, 0.3), np.full_like(x, 2.0)])
-    )
-
-
 def test_a_drift_taken_in_a_corridor_goes_back_where_it_came_in() -> None:
-    """Down a corridor nothing fixes x once the end wall is out of range, so the forward pass keeps
-    RO's drift there (1.5 cm/s) until the drone is back and snaps onto the first keyframes. In
-    hindsight that snap is spread back over the sweeps that let the drift in."""
-    n_scans = int(2 * OUT_AND_BACK_S * 40) + 10
-    scans, enc_t, enc_raw = simulate_scans(
-        _corridor_truth, n_scans, noise_m=0.005, seed=5, room=CORRIDOR
-    )
-    encoder = EncoderTrack()
-    encoder.append(enc_t, enc_raw)
-    config = TamConfig()
-    assembler = SweepAssembler(encoder, T_BASE_MOUNT, config.registration)
-    odom = LidarOdometry(config)
-    ro_t = START_NS + np.arange(0, int((2 * OUT_AND_BACK_S + 1) * 1e9), 10_000_000)
-    drift = se3.from_rotvec_translation(
-        np.zeros((ro_t.size, 3)), np.outer((ro_t - START_NS) / 1e9, [RO_DRIFT_X_M_S, 0, 0])
-    )
-    odom.ro.append(ro_t, se3.compose(drift, _corridor_truth(ro_t)))
-    for sweep in (s for scan in scans for s in assembler.add_scan(scan)):
-        if odom.ready_for(sweep):
-            odom.process(sweep)
-    knots = np.array([c.t1_ns for c in odom.corrections])
-    x_true = _corridor_truth(knots)[:, 0, 3]
-    forward_err_m = np.abs(odom.corrected_poses(knots)[:, 0, 3] - x_true)
+    """Down a corridor nothing fixes x once the end wall is out of range, so a drift that starts
+    there gets into the forward pass until the drone is back and snaps onto the first keyframes:
+    the rate prior must not hold that snap back. In hindsight the snap is spread back over the
+    sweeps that let the drift in."""
+    odom, knots, _ = fly_the_corridor(TamConfig())
+    forward_err_m = x_error_m(odom, knots)
     assert forward_err_m.max() > 0.08  # the drift really got in...
     assert forward_err_m[-1] < 0.01  # ...and the loop closed
     assert odom.smooth() > 5
-    assert np.abs(odom.corrected_poses(knots)[:, 0, 3] - x_true).max() < 0.02
+    assert x_error_m(odom, knots).max() < 0.02
+
+
+@pytest.mark.parametrize(("rate_prior_sigma_m", "max_err_m"), [(0.0, 0.2), (0.005, 0.01)])
+def test_a_steady_drift_is_carried_through_the_corridor(
+    rate_prior_sigma_m: float, max_err_m: float
+) -> None:
+    """RO off at a steady 1.5 cm/s (a velocity bias): where nothing fixes x the forward pass
+    carries on the correction's rate the end wall measured and takes in no drift; without the
+    rate prior (the thesis) it keeps RO's motion there, 12 cm of drift."""
+    config = TamConfig.model_validate({"matching": {"rate_prior_sigma_m": rate_prior_sigma_m}})
+    odom, knots, _ = fly_the_corridor(config, lambda t_s: 0.015 * t_s)
+    forward_err_m = x_error_m(odom, knots)
+    assert forward_err_m.max() < max_err_m
+    if rate_prior_sigma_m == 0.0:
+        assert forward_err_m.max() > 0.08

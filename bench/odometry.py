@@ -5,7 +5,8 @@ same reader ``tam process`` uses, and runs:
 
 - RO: the flight controller's own dead reckoning;
 - TAM odometry: sweep-to-sweep matching only (``mapping.enabled = false``);
-- TAM + mapping: the default ``tam process`` configuration;
+- TAM + mapping: the default ``tam process`` configuration, and two baselines: its forward pass
+  alone (no hindsight pose graph) and without the forward pass's rate prior (RO's prior alone);
 - KISS-ICP (pip ``kiss-icp``) on the same sweeps, deskewed with RO into each sweep's last beam
   frame, as is (its own constant-velocity prediction) and with RO's motion injected as its
   prediction (``last_delta`` set before each ``register_frame``).
@@ -117,6 +118,9 @@ def _kiss(
 FORWARD_ONLY = TamConfig.model_validate({"mapping": {"loop_smoothing": False}})
 """The baseline: no hindsight pose graph after the log, as up to v0.4 (each sweep's pose as the
 forward pass left it)."""
+NO_RATE_PRIOR = TamConfig.model_validate({"matching": {"rate_prior_sigma_m": 0.0}})
+"""The other baseline: each sweep's solve pulled toward RO's motion alone (the thesis), as up to
+session 13, without the forward pass's rate prior."""
 
 
 def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]:
@@ -126,6 +130,7 @@ def run_one(raw: Path, scenario: str, seed: int, kiss: bool = True) -> list[Row]
         ("TAM odometry", TamConfig(mapping=MappingConfig(enabled=False))),
         ("TAM + mapping", TamConfig()),
         ("TAM + mapping, forward pass only", FORWARD_ONLY),
+        ("TAM + mapping, no rate prior", NO_RATE_PRIOR),
     ):
         result = process_log(data, config)
         rows.append(

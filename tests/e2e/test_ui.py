@@ -39,8 +39,15 @@ def test_page_shows_live_drone_and_3d_view(
     expect(card.locator('tr[data-light="odometry"] .light-amber')).to_have_count(1)
     # Link: green within 1 s of the last message, amber to 2 s (a browser starved of CPU, as
     # in a one-core CI run, shows amber); never red or grey while the drone publishes.
-    expect(card.locator('tr[data-light="link"] .light-red')).to_have_count(0)
-    expect(card.locator('tr[data-light="link"] .light-grey')).to_have_count(0)
+    link = card.locator('tr[data-light="link"]')
+    try:
+        expect(link.locator(".light-red")).to_have_count(0)
+        expect(link.locator(".light-grey")).to_have_count(0)
+    except AssertionError as exc:  # seen once in CI: say what the page and the server saw
+        drones = page.request.get(live_server.base_url + "/api/drones").json()
+        raise AssertionError(
+            f"link light {link.inner_text()!r} at {time.time():.3f}; server: {drones}"
+        ) from exc
 
     # The 3D view: viser's client inside the iframe, connected through the /viser proxy.
     canvas = page.frame_locator("#viser").locator("canvas").first

@@ -32,8 +32,8 @@ def replay_log(
     on_pose: Callable[[PoseEstimate], None],
     on_path: PathSinkAt,
 ) -> LivePipeline:
-    """Feed every sensor message of ``path`` in log-time order; returns the pipeline (its
-    counters) after the last batch."""
+    """Feed every sensor message of ``path`` in log-time order, then settle the last sweeps
+    (:meth:`LivePipeline.settle`); returns the pipeline (its counters)."""
     reader = RawLogReader(path)
     now_ns = 0
     pipeline = LivePipeline(
@@ -53,4 +53,5 @@ def replay_log(
             batch_start = log_time_ns
             pipeline.process_queued()
     pipeline.process_queued()
+    pipeline.settle()  # the log's end is the flight's: its last sweeps are re-solved too
     return pipeline

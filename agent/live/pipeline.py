@@ -205,6 +205,7 @@ class LivePipeline:
         """CPU time of the last live re-solve and its paths (worker thread, ms)."""
         self.smoothing_republished = 0
         """Paths sent again (runs of intervals a live re-solve moved)."""
+        self._sweeps_at_smoothing = 0
         self._assembler: SweepAssembler | None = None
         if T_base_mount is not None:
             self._assembler = SweepAssembler(self._encoder, T_base_mount, config.registration)
@@ -295,9 +296,23 @@ class LivePipeline:
         return self._queue.qsize()
 
     def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop the worker, then :meth:`settle` (unless the worker is still busy)."""
         self._stopping.set()
         if self._thread.is_alive():
             self._thread.join(timeout_s)
+        if not self._thread.is_alive():
+            self.settle()
+
+    def settle(self) -> None:
+        """Re-solve once more if sweeps came after the last live re-solve: at the end of a log
+        or of a flight no later sweep will, and the last ones would keep the forward pass
+        (caller's thread; the worker must not be running)."""
+        if self._thread.is_alive():
+            raise RuntimeError("settle while the worker runs")
+        if self.config.mapping.live_smoothing_sweeps and (
+            self.sweeps_processed > self._sweeps_at_smoothing
+        ):
+            self._republish_smoothed()
 
     # -- worker side -------------------------------------------------------------------------
 
@@ -418,6 +433,7 @@ class LivePipeline:
         it moved again as ``/tam/path``. A failure costs only these updates: the flight's
         odometry does not depend on them."""
         started = time.thread_time()
+        self._sweeps_at_smoothing = self.sweeps_processed
         try:
             smoothing = self._odometry.smooth_recent()
             if smoothing is None:

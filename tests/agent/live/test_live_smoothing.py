@@ -112,6 +112,24 @@ def test_re_solved_paths_move_poses_over_published_intervals(
     assert 1e-4 < moved_m.max() < 0.1
 
 
+def test_the_end_of_the_log_settles_its_last_sweeps(
+    flights: tuple[Published, Published],
+) -> None:
+    """The last sweeps after the last periodic re-solve are re-solved once at the end (in a
+    flight: when the agent stops), so the newest knot is re-solved too; settling again, with no
+    new sweep, changes nothing."""
+    off, on = flights
+    assert on.pipeline is not None
+    assert on.pipeline.sweeps_processed % EVERY != 0  # else this log would not test the end
+    assert on.pipeline.smoothing_runs == -(-on.pipeline.sweeps_processed // EVERY)
+    last_knot = max(int(p.stamps_ns[-1]) for _, p in off.paths)
+    extra = [p for _, p in on.paths if not any(_same_path(p, q) for _, q in off.paths)]
+    assert max(int(p.stamps_ns[-1]) for p in extra) == last_knot
+    runs, sent = on.pipeline.smoothing_runs, len(on.paths)
+    on.pipeline.settle()
+    assert (on.pipeline.smoothing_runs, len(on.paths)) == (runs, sent)
+
+
 def test_a_failing_re_solve_costs_only_its_updates(
     log: Path, flights: tuple[Published, Published], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -125,7 +143,8 @@ def test_a_failing_re_solve_costs_only_its_updates(
     off, _ = flights
     failing = _replay(log, ON)
     assert failing.pipeline is not None and failing.pipeline.smoothing_runs == 0
-    assert failing.pipeline.worker_errors == failing.pipeline.sweeps_processed // EVERY
+    runs = -(-failing.pipeline.sweeps_processed // EVERY)  # every EVERY sweeps, and the end's
+    assert failing.pipeline.worker_errors == runs
     assert len(failing.paths) == len(off.paths)
     assert all(_same_path(a, b) for (_, a), (_, b) in zip(failing.paths, off.paths, strict=True))
     assert len(failing.poses) == len(off.poses)

@@ -4,9 +4,10 @@ degeneracy handling.
 Residuals are point-to-line distances (corners) and point-to-plane distances (surfaces), every
 point moved by its own time fraction ``s`` (deskew). A Gaussian prior pulls ξ toward 0 (= trust
 RO's motion over the sweep). Directions the scene does not constrain are found from the
-eigenvalues of the data's normal equations; there ξ keeps RO (its component is set to 0) instead
-of drifting. The solution is then fused with the rate prior (agent/odometry/rate_prior.py), if
-given and not gated out.
+eigenvalues of the data's normal equations; there the data's steps leave ξ at RO (its component
+set to 0) instead of drifting. The solution is then fused with the rate prior
+(agent/odometry/rate_prior.py), if given and not gated out: in those directions it carries the
+previous sweep's rate on.
 """
 
 from __future__ import annotations

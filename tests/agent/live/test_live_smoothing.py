@@ -4,16 +4,18 @@ extra ``/tam/path`` messages that move the poses the ground station tags with.""
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agent.live.log_replay import replay_log
+from agent.live.log_replay import FED_TOPICS, replay_log
 from agent.live.pipeline import POSE_RATE_SWEEPS, LivePipeline, PoseEstimate, RefinedPath
 from agent.odometry.config import TamConfig
 from agent.odometry.tracker import LidarOdometry
+from agent.rawlog import RawLogReader
 from agent.sim.runner import write_sim_log
 from server.flights.trajectory import merge_refined
 from shared import msgs, se3
@@ -168,3 +170,27 @@ def test_tam_pose_carries_the_latest_correction_on_at_the_last_sweeps_mean_rate(
     a, b = (pipeline.corrected(end_ns + k * half_s, T_ro, msgs.Twist()).T_odom_base for k in (1, 2))
     np.testing.assert_allclose(a[:3, :3], b[:3, :3], atol=1e-15)  # the rotation held
     np.testing.assert_allclose(b[:3, 3] - a[:3, 3], mean_rate * half_s, atol=1e-9)
+
+
+def test_stopping_the_live_worker_settles_its_last_sweeps(log: Path) -> None:
+    """The agent's worker thread, fed the log as a flight feeds it: stopping it re-solves the
+    sweeps that came after its last periodic re-solve (here, with re-solves every 1000 sweeps,
+    all of them)."""
+    reader = RawLogReader(log)
+    rare = TamConfig.model_validate({"mapping": {"live_smoothing_sweeps": 1000}})
+    pipeline = LivePipeline(rare, reader.zero_angle_rad() or 0.0, queue_size=0)
+    pipeline.start()
+    present = [t for t in FED_TOPICS if t in reader.topics()]
+    for topic, _, msg in reader.messages(present):
+        pipeline.feed(topic, msg)
+    deadline = time.monotonic() + 120.0
+    seen, quiet_since = -1, time.monotonic()
+    while time.monotonic() - quiet_since < 3.0 and time.monotonic() < deadline:
+        if pipeline.sweeps_processed != seen:  # still working through the log
+            seen, quiet_since = pipeline.sweeps_processed, time.monotonic()
+        time.sleep(0.05)
+    assert pipeline.sweeps_processed > 10 and pipeline.smoothing_runs == 0
+    pipeline.stop(timeout_s=30.0)
+    assert pipeline.smoothing_runs == 1 and pipeline.smoothing_republished > 0
+    pipeline.stop()  # nothing new to settle
+    assert pipeline.smoothing_runs == 1

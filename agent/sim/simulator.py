@@ -14,9 +14,9 @@ import numpy as np
 
 from agent.sim import laser_geometry as lg
 from agent.sim.errors import SimError
-from agent.sim.flight_controller import FlightControllerModel
+from agent.sim.flight_controller import FcNoise, FlightControllerModel
 from agent.sim.hangar import build_hangar_world
-from agent.sim.lidar import BeamTruth, LidarModel
+from agent.sim.lidar import BeamTruth, LidarModel, LidarNoise
 from agent.sim.primitives import FloatArray
 from agent.sim.samples import (
     EncoderSample,
@@ -48,7 +48,15 @@ _STREAM_SERVO, _STREAM_ENCODER, _STREAM_FC, _STREAM_LIDAR, _STREAM_SWEEP = range
 class HangarSimulator:
     """A simulated drone flying ``scenario`` in the hangar; reproducible for a given ``seed``."""
 
-    def __init__(self, scenario: Scenario, seed: int, start_ns: int = DEFAULT_START_NS) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        start_ns: int = DEFAULT_START_NS,
+        *,
+        fc_noise: FcNoise | None = None,
+        lidar_noise: LidarNoise | None = None,
+    ) -> None:
         if start_ns < 0:
             raise SimError(f"start_ns must be non-negative, got {start_ns}")
         self._scenario = scenario
@@ -57,7 +65,13 @@ class HangarSimulator:
         self.world: World = build_hangar_world()
         self.trajectory = scenario.build_trajectory(self._seed)
         self.servo = ServoModel(self._rng(_STREAM_SERVO))
-        self.lidar = LidarModel(self.world, self.trajectory, self.servo, scenario.zero_angle_rad)
+        self.fc_noise = fc_noise or FcNoise()
+        """The flight controller's drift and noise magnitudes."""
+        self.lidar_noise = lidar_noise or LidarNoise()
+        """The laser's range noise, bias and dropouts."""
+        self.lidar = LidarModel(
+            self.world, self.trajectory, self.servo, scenario.zero_angle_rad, self.lidar_noise
+        )
 
     def _rng(self, stream: int) -> np.random.Generator:
         return np.random.default_rng([self._seed, stream])
@@ -98,7 +112,7 @@ class HangarSimulator:
         """
         if not duration_s >= 0.0:
             raise SimError(f"duration must be non-negative, got {duration_s}")
-        fc = FlightControllerModel(self.trajectory, self._rng(_STREAM_FC))
+        fc = FlightControllerModel(self.trajectory, self._rng(_STREAM_FC), self.fc_noise)
         encoder_rng, lidar_rng = self._rng(_STREAM_ENCODER), self._rng(_STREAM_LIDAR)
         n_chunks = int(np.ceil(duration_s / CHUNK_S))
         end_ns = self._start_ns + round(duration_s * NS_PER_S)

@@ -29,6 +29,7 @@ def sim(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         zero_angle_true_rad=args.zero_angle_true,
         zero_angle_recorded_rad=args.zero_angle_recorded,
+        fc_velocity_bias_scale=args.fc_bias_scale,
     )
     total = sum(counts.values())
     print(f"wrote {out}: {total} messages ({args.scenario}, {args.duration:g} s, seed {args.seed})")
@@ -69,21 +70,34 @@ def evaluate(args: argparse.Namespace) -> int:
 
 
 def process(args: argparse.Namespace) -> int:
-    from agent.odometry.config import TamConfig
+    from agent.odometry.config import TamConfig, read_overrides
     from agent.offline.log_data import load_raw_log, write_tum
     from agent.offline.process import process_log
+    from agent.offline.setup import log_setup
 
-    if args.print_config:
-        print(TamConfig().to_yaml(), end="")
+    profile = _profile_option(args)
+    overrides = read_overrides(Path(args.config)) if args.config else None
+    if args.print_config and not args.raw:
+        if profile is None:
+            print(TamConfig.model_validate(overrides or {}).to_yaml(), end="")
+        else:
+            from agent.profile import odometry_config
+
+            print(odometry_config(profile, overrides).to_yaml(), end="")
         return 0
-    if not args.raw or not args.out:
+    if not args.raw or (not args.out and not args.print_config):
         raise UsageError("need a raw log and --out (see tam process --help)")
-    config = TamConfig.from_yaml(Path(args.config)) if args.config else TamConfig()
-    out = Path(args.out)
     zero = args.zero_angle
     if zero is not None and not (math.isfinite(zero) and -math.pi < zero <= math.pi):
         raise UsageError(f"--zero-angle must be a finite angle in (-pi, pi] rad, got {zero}")
-    data = load_raw_log(Path(args.raw), zero_angle_rad=zero, ground_truth=bool(args.gt_out))
+    data = load_raw_log(Path(args.raw), ground_truth=bool(args.gt_out))
+    setup = log_setup(data, profile=profile, overrides=overrides, zero_angle_rad=zero)
+    if args.print_config:
+        print(setup.config.to_yaml(), end="")
+        return 0
+    data, config = setup.data, setup.config
+    out = Path(args.out)
+    print(f"configuration: {setup.description}", file=sys.stderr)
     if data.damage:
         print(f"warning: {data.damage}; processing what was readable", file=sys.stderr)
     result = process_log(data, config, progress=not args.no_progress)
@@ -111,6 +125,15 @@ def process(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def _profile_option(args: argparse.Namespace) -> Any:
+    """``--profile FILE`` loaded (None without the option)."""
+    if not getattr(args, "profile", None):
+        return None
+    from agent.profile import load_profile
+
+    return load_profile(Path(args.profile))
 
 
 def server(args: argparse.Namespace) -> int:
@@ -171,19 +194,25 @@ def calibrate(args: argparse.Namespace) -> int:
 
     from agent.calibration import estimate_zero_angle
     from agent.offline.log_data import load_raw_log
+    from agent.offline.setup import log_setup
     from agent.rawlog import RawLogReader
 
     raw = Path(args.raw)
     recorded = RawLogReader(raw).zero_angle_rad()
-    data = load_raw_log(raw)
+    setup = log_setup(load_raw_log(raw), profile=_profile_option(args))
+    data = setup.data
     if data.damage:
         print(f"warning: {data.damage}; using what was readable", file=sys.stderr)
-    print(f"calibrating {raw} ({data.duration_s:.1f} s, method {args.method})", file=sys.stderr)
+    print(
+        f"calibrating {raw} ({data.duration_s:.1f} s, method {args.method}; "
+        f"{setup.description})",
+        file=sys.stderr,
+    )
 
     def progress(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
-    est = estimate_zero_angle(data, args.method, progress=progress)
+    est = estimate_zero_angle(data, args.method, config=setup.config, progress=progress)
     deg, sigma_deg = math.degrees(est.zero_angle_rad), math.degrees(est.sigma_rad)
     print(
         f"zero angle: {deg:.4f}° ± {sigma_deg:.4f}° ({est.zero_angle_rad:.6f} ± "

@@ -54,6 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="the zero angle the log's calibration metadata claims (default: the true one), "
         "as a mis-calibrated agent would record",
     )
+    p.add_argument(
+        "--fc-bias-scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="multiply the simulated flight controller's velocity bias by X (default 1)",
+    )
     p.set_defaults(handler=commands.sim)
 
     p = sub.add_parser("scenarios", help="list the simulator's scenarios")
@@ -127,7 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="corrected trajectory (.tum); its configuration beside it")
     p.add_argument("--ro-out", help="also write the flight controller's odometry (.tum)")
     p.add_argument("--gt-out", help="also write the ground truth, if the log has it (.tum)")
-    p.add_argument("--config", help="YAML overrides of the configuration")
+    p.add_argument(
+        "--profile",
+        metavar="FILE",
+        help="drone profile to use instead of the one the log recorded (its mount, zero angle, "
+        "sensor figures and odometry overrides)",
+    )
+    p.add_argument("--config", help="YAML overrides of the configuration (on top of the profile)")
     p.add_argument(
         "--zero-angle",
         type=float,
@@ -135,7 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="laser zero angle to use instead of the log's calibration metadata (e.g. the "
         "value tam calibrate printed)",
     )
-    p.add_argument("--print-config", action="store_true", help="print the defaults as YAML")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the configuration as YAML and exit: the log's (with RAW), the profile's "
+        "(with --profile), else the defaults",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=commands.process)
 
@@ -159,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="wall: standing still, nose square to a flat wall; motion: a short flight; "
         "auto (default): whichever the data supports",
+    )
+    p.add_argument(
+        "--profile",
+        metavar="FILE",
+        help="drone profile to use instead of the one the log recorded",
     )
     p.set_defaults(handler=commands.calibrate)
 

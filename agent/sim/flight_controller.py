@@ -8,11 +8,14 @@ Height comes from a barometer with a slow random-walk bias. Tuned so a 180 s orb
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from agent.sim.errors import SimError
 from agent.sim.primitives import FloatArray
 from agent.sim.trajectory import GRAVITY_M_S2, LoopTrajectory
 
@@ -37,6 +40,13 @@ class FcNoise:
     gyro_white_rad_s: float = 0.002
     gyro_bias_rad_s: float = 0.0005
     accel_white_m_s2: float = 0.05
+
+    def with_velocity_bias_scale(self, scale: float) -> FcNoise:
+        """These figures with the body-velocity bias's σ multiplied by ``scale`` (≥ 0): a better
+        or worse flight controller than the default, for calibration benchmarks."""
+        if not (math.isfinite(scale) and scale >= 0.0):
+            raise SimError(f"velocity bias scale must be finite and >= 0, got {scale}")
+        return dataclasses.replace(self, velocity_bias_m_s=self.velocity_bias_m_s * scale)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from tqdm import tqdm
 
 from agent.rawlog import RawLogWriter
 from agent.sim.errors import SimError
+from agent.sim.flight_controller import FcNoise
 from agent.sim.samples import (
     EncoderSample,
     FcSample,
@@ -90,18 +91,24 @@ def write_sim_log(
     progress: bool = True,
     zero_angle_true_rad: float | None = None,
     zero_angle_recorded_rad: float | None = None,
+    fc_velocity_bias_scale: float = 1.0,
 ) -> dict[str, int]:
     """Simulate ``duration_s`` of ``scenario_name`` into the raw log ``out``.
 
     ``zero_angle_true_rad`` overrides the scenario's true zero angle; ``zero_angle_recorded_rad``
     is what the log's ``calibration`` metadata claims (default: the truth), as an agent with a
-    mis-set calibration would record. Returns the number of messages written per topic.
+    mis-set calibration would record. ``fc_velocity_bias_scale`` multiplies the flight
+    controller's body-velocity bias σ (a better or worse FC). Returns the number of messages
+    written per topic.
     """
     scenario = with_zero_angle(scenario_by_name(scenario_name), zero_angle_true_rad)
     if not duration_s > 0:
         raise SimError(f"--duration must be positive, got {duration_s}")
     recorded = with_zero_angle(scenario, zero_angle_recorded_rad).zero_angle_rad
-    sim = HangarSimulator(scenario, seed)
+    if not (math.isfinite(fc_velocity_bias_scale) and fc_velocity_bias_scale >= 0.0):
+        raise SimError(f"--fc-bias-scale must be >= 0, got {fc_velocity_bias_scale}")
+    fc_noise = FcNoise().with_velocity_bias_scale(fc_velocity_bias_scale)
+    sim = HangarSimulator(scenario, seed, fc_noise=fc_noise)
     counts: dict[str, int] = {}
     metadata = {
         "simulation": {
@@ -109,6 +116,7 @@ def write_sim_log(
             "seed": str(seed),
             "duration_s": repr(float(duration_s)),
             "true_zero_angle_rad": repr(sim.true_zero_angle_rad),
+            "fc_velocity_bias_m_s": repr(fc_noise.velocity_bias_m_s),
         }
     }
     # Written beside ``out`` and renamed at the end: an interrupted run leaves no log that looks

@@ -204,8 +204,7 @@ def calibrate(args: argparse.Namespace) -> int:
     if data.damage:
         print(f"warning: {data.damage}; using what was readable", file=sys.stderr)
     print(
-        f"calibrating {raw} ({data.duration_s:.1f} s, method {args.method}; "
-        f"{setup.description})",
+        f"calibrating {raw} ({data.duration_s:.1f} s, method {args.method}; {setup.description})",
         file=sys.stderr,
     )
 

@@ -7,6 +7,7 @@ prints the defaults; the effective configuration is saved beside every result.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -239,13 +240,21 @@ class TamConfig(_Section):
 
     @classmethod
     def from_yaml(cls, path: Path) -> TamConfig:
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"cannot read config {path}: {exc}") from exc
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            first = exc.errors()[0]
-            where = ".".join(str(p) for p in first["loc"])
-            raise ConfigError(f"config {path}: {where}: {first['msg']}") from exc
+        return cls.model_validate(read_overrides(path))
+
+
+def read_overrides(path: Path) -> dict[str, Any]:
+    """The settings a YAML file gives (any subset of :class:`TamConfig`), validated."""
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"cannot read config {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path}: expected a mapping of sections")
+    try:
+        TamConfig.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"config {path}: {where}: {first['msg']}") from exc
+    return data

@@ -11,6 +11,7 @@ import numpy.typing as npt
 
 from agent.lidar.sweeps import Scan
 from agent.offline.errors import OfflineError
+from agent.profile import PROFILE_METADATA, DroneProfile, ProfileError, profile_from_record
 from agent.rawlog import RawLogError, RawLogReader
 from shared import conversions as conv
 from shared import msgs, se3
@@ -75,6 +76,8 @@ class RawLogData:
     """``/imu/data`` stamps (optional topic: empty without it)..."""
     gyro_rad_s: FloatArray = field(default_factory=lambda: np.empty((0, 3)))
     """...and its angular velocities ``(N, 3)`` in ``base_link``."""
+    profile: DroneProfile | None = None
+    """The drone profile the log recorded (its ``profile`` metadata), None in logs without."""
 
     @property
     def duration_s(self) -> float:
@@ -100,6 +103,19 @@ def _mount(msg: msgs.TFMessage) -> FloatArray | None:
         if tf.child_frame_id == conv.FRAME_LASER_MOUNT:
             return conv.transform_matrix(tf.transform)
     return None
+
+
+def recorded_profile(reader: RawLogReader) -> DroneProfile | None:
+    """The log's ``profile`` record, or None when it has none or it does not validate (warned:
+    the caller then falls back to the defaults and says so)."""
+    record = reader.metadata().get(PROFILE_METADATA)
+    if record is None:
+        return None
+    try:
+        return profile_from_record(record, str(reader.path))
+    except ProfileError as exc:
+        logger.warning("%s; using the defaults", exc)
+        return None
 
 
 def load_poses(path: Path, topic: str) -> PoseSeries:
@@ -201,6 +217,7 @@ def load_raw_log(
         damage=damage,
         imu_stamps_ns=np.asarray(imu_t, dtype=np.int64)[imu_order],
         gyro_rad_s=np.asarray(imu_w, dtype=np.float64).reshape(-1, 3)[imu_order],
+        profile=recorded_profile(reader),
     )
 
 

@@ -10,9 +10,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from agent.profile import PROFILE_METADATA, profile_record
 from agent.rawlog import RawLogWriter
 from agent.sim.errors import SimError
 from agent.sim.flight_controller import FcNoise
+from agent.sim.profile import simulator_profile
 from agent.sim.samples import (
     EncoderSample,
     FcSample,
@@ -110,14 +112,16 @@ def write_sim_log(
     fc_noise = FcNoise().with_velocity_bias_scale(fc_velocity_bias_scale)
     sim = HangarSimulator(scenario, seed, fc_noise=fc_noise)
     counts: dict[str, int] = {}
+    profile = simulator_profile(sim, zero_angle_rad=recorded)
     metadata = {
+        PROFILE_METADATA: profile_record(profile),
         "simulation": {
             "scenario": scenario.name,
             "seed": str(seed),
             "duration_s": repr(float(duration_s)),
             "true_zero_angle_rad": repr(sim.true_zero_angle_rad),
             "fc_velocity_bias_m_s": repr(fc_noise.velocity_bias_m_s),
-        }
+        },
     }
     # Written beside ``out`` and renamed at the end: an interrupted run leaves no log that looks
     # complete (a benchmark reusing its logs would read a truncated one).

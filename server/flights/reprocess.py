@@ -3,8 +3,8 @@
 Flying, the agent matches each sweep once and its poses are final (the forward pass); the flight
 log holds those. After landing the whole flight can be solved again at once: the onboard raw log
 (pulled first if it is not here yet: :mod:`server.flights.pull`) goes through the same
-registration, odometry, mapping and hindsight pose graph as ``tam process`` (default
-configuration, the log's own zero angle), in a child interpreter
+registration, odometry, mapping and hindsight pose graph as ``tam process`` (the drone profile
+and zero angle the log recorded), in a child interpreter
 (:mod:`server.flights.reprocess_child`) so the server stays responsive. The trajectory is
 written atomically as ``<id>.processed.tum``; from then on it is the flight's trajectory where
 it covers it (:meth:`FlightLibrary.trajectory`), and ``after`` (the image service's retag)
@@ -57,6 +57,8 @@ class ReprocessStatus:
     error: str | None = None
     warning: str | None = None
     """The onboard log was damaged: what was readable was processed."""
+    configuration: str | None = None
+    """Where the configuration came from (the log's profile, or the defaults without one)."""
     poses: int = 0
     sweeps: int = 0
     knots_smoothed: int = 0
@@ -141,6 +143,7 @@ class Reprocessor:
             releveled = summary.get("releveled_deg")
             status.releveled_deg = None if releveled is None else float(releveled)
             status.warning = summary.get("warning")
+            status.configuration = summary.get("configuration")
             status.retagged = after(flight.id) if after is not None else 0
         except (ReprocessError, PullError, OSError) as exc:
             status.state, status.error = "error", str(exc)

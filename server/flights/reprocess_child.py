@@ -1,6 +1,7 @@
 """The reprocessing child: ``python -m server.flights.reprocess_child RAW OUT [UNTIL_NS]``.
 
-Runs ``tam process``'s pipeline (default configuration) over the raw log ``RAW`` — from its
+Runs ``tam process``'s pipeline (with the drone profile the log recorded, as ``tam process``
+does) over the raw log ``RAW`` — from its
 start (where the frame is anchored), up to ``UNTIL_NS`` if given (the flight's end: an agent's
 log may go on long after it) — and writes the trajectory to the TUM file ``OUT``. Talks to
 :mod:`server.flights.reprocess` on stdout, one line each: ``progress <0-1>`` while registering
@@ -29,11 +30,12 @@ def run(raw: Path, out: Path, until_ns: int | None = None) -> dict[str, object]:
     """Process ``raw`` (up to ``until_ns``) into ``out``; the summary for the ``result`` line."""
     import dataclasses
 
-    from agent.odometry.config import TamConfig
     from agent.offline.log_data import PoseSeries, load_raw_log, write_tum
     from agent.offline.process import process_log
+    from agent.offline.setup import log_setup
 
-    data = load_raw_log(raw)
+    setup = log_setup(load_raw_log(raw))
+    data = setup.data
     if until_ns is not None:
         ro = data.ro.stamps_ns <= until_ns
         data = dataclasses.replace(
@@ -44,7 +46,7 @@ def run(raw: Path, out: Path, until_ns: int | None = None) -> dict[str, object]:
     if not data.scans:
         raise ValueError(f"{raw.name} holds no laser scans")
     result = process_log(
-        data, TamConfig(), on_progress=lambda done, total: _say(PROGRESS, f"{done / total:.4f}")
+        data, setup.config, on_progress=lambda done, total: _say(PROGRESS, f"{done / total:.4f}")
     )
     if not len(result.trajectory):
         raise ValueError(f"{raw.name}: the odometry produced no poses")
@@ -55,6 +57,7 @@ def run(raw: Path, out: Path, until_ns: int | None = None) -> dict[str, object]:
         "knots_smoothed": result.knots_smoothed,
         "releveled_deg": result.releveled_deg,
         "warning": data.damage or None,
+        "configuration": setup.description,
     }
 
 

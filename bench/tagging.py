@@ -284,7 +284,8 @@ RENDER_REPEATS = 5
 
 def render_timing() -> str:
     """Median wall time of one 640×480 sim capture (ray casting + shading, then JPEG)."""
-    from agent.camera.sources import SimCamera, encode_jpeg
+    from agent.camera.sim_camera import SimCamera
+    from agent.camera.sources import encode_jpeg
 
     sim = HangarSimulator(SCENARIOS["orbit"], 0)
     cam = SimCamera(sim)

@@ -1,5 +1,8 @@
 """The inspection camera onboard: sources (``sim``, ``folder:PATH``) and the capture worker.
 
+The simulator's camera lives in :mod:`agent.camera.sim_camera`, not imported here: the hardware
+path never loads the simulator.
+
 ``CameraWorker(source, on_image)`` turns captures into ``sensor_msgs/msg/CompressedImage``
 messages (see :mod:`agent.camera.worker` for the frame id / sequence convention).
 """
@@ -8,8 +11,7 @@ from __future__ import annotations
 
 from agent.camera.errors import CameraSourceError
 from agent.camera.exif import Exposure, read_exposure
-from agent.camera.render import HangarRenderer, Marker
-from agent.camera.sources import CameraSource, Capture, FolderCamera, SimCamera, parse_camera_source
+from agent.camera.sources import CameraSource, Capture, FolderCamera, parse_camera_source
 from agent.camera.worker import CameraWorker
 
 __all__ = [
@@ -19,9 +21,6 @@ __all__ = [
     "Capture",
     "Exposure",
     "FolderCamera",
-    "HangarRenderer",
-    "Marker",
-    "SimCamera",
     "parse_camera_source",
     "read_exposure",
 ]

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import io
 import logging
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -27,9 +25,7 @@ from PIL import Image
 
 from agent.camera.errors import CameraSourceError
 from agent.camera.exif import exif_bytes, read_exposure
-from agent.camera.render import HangarRenderer, Marker
-from agent.sim.simulator import HangarSimulator
-from shared import camera, se3
+from shared import camera
 
 logger = logging.getLogger(__name__)
 
@@ -73,50 +69,6 @@ def encode_jpeg(rgb: npt.NDArray[np.uint8], exposure_ns: int | None = None) -> b
     extra = {} if exposure_ns is None else {"exif": exif_bytes(exposure_ns)}
     Image.fromarray(rgb).save(buffer, "JPEG", quality=JPEG_QUALITY, **extra)
     return buffer.getvalue()
-
-
-class SimCamera:
-    """Renders the simulator's hangar from the true camera pose at the wall-clock time."""
-
-    def __init__(
-        self,
-        simulator: HangarSimulator,
-        intrinsics: camera.PinholeIntrinsics | None = None,
-        T_base_camera: npt.ArrayLike | None = None,
-        *,
-        markers: tuple[Marker, ...] = (),
-        clock_ns: Callable[[], int] = time.time_ns,
-    ) -> None:
-        self.simulator = simulator
-        self._intrinsics = intrinsics or camera.PinholeIntrinsics.from_hfov()
-        self.T_base_camera = np.asarray(
-            camera.camera_mount() if T_base_camera is None else T_base_camera, dtype=np.float64
-        )
-        self.renderer = HangarRenderer(simulator.world, self._intrinsics, markers)
-        self._clock_ns = clock_ns
-
-    @property
-    def intrinsics(self) -> camera.PinholeIntrinsics:
-        return self._intrinsics
-
-    @property
-    def triggerable(self) -> bool:
-        return True
-
-    def T_odom_camera_true(self, stamp_ns: int) -> npt.NDArray[np.float64]:
-        """The true camera pose at an epoch time."""
-        t_s = self.simulator.to_s(stamp_ns)
-        position, R = self.simulator.trajectory.poses(np.array([t_s]))
-        T_odom_base = se3.from_rotation_translation(R[0], position[0])
-        return se3.compose(T_odom_base, self.T_base_camera)
-
-    def capture_at(self, stamp_ns: int) -> Capture:
-        """The image exposed at ``stamp_ns``."""
-        rgb = self.renderer.render(self.T_odom_camera_true(stamp_ns), self.simulator.to_s(stamp_ns))
-        return Capture(encode_jpeg(rgb, stamp_ns), stamp_ns)
-
-    def poll(self, triggered: bool) -> list[Capture]:
-        return [self.capture_at(self._clock_ns())] if triggered else []
 
 
 class FolderCamera:
@@ -193,12 +145,19 @@ class FolderCamera:
 
 def parse_camera_source(
     spec: str,
-    simulator: HangarSimulator | None = None,
+    simulator: object | None = None,
     clock_offset_s: float | None = None,
 ) -> CameraSource:
-    """``sim`` (needs the running simulator) or ``folder:PATH`` → a source."""
+    """``sim`` (needs the running ``HangarSimulator``) or ``folder:PATH`` → a source. The
+    simulator's camera is imported only for ``sim``: the hardware path never loads the
+    simulator."""
     if spec == "sim":
         if simulator is None:
+            raise CameraSourceError("--camera sim needs the simulated drone (--sim)")
+        from agent.camera.sim_camera import SimCamera
+        from agent.sim.simulator import HangarSimulator
+
+        if not isinstance(simulator, HangarSimulator):
             raise CameraSourceError("--camera sim needs the simulated drone (--sim)")
         return SimCamera(simulator)
     if spec.startswith("folder:") and len(spec) > len("folder:"):

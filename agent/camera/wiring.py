@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from agent.camera.sources import SimCamera, parse_camera_source
+from agent.camera.sources import CameraSource, parse_camera_source
 from agent.camera.worker import DEFAULT_PERIOD_S, CameraWorker
+from agent.profile import DroneProfile, camera_model
 from shared import camera, msgs
 from shared.topics import TOPIC_CAMERA
 
@@ -39,16 +40,23 @@ def attach_camera(
 
     worker = CameraWorker(source, on_image, period_s if source.triggerable else None)
     agent.publisher.add_command(TRIGGER_COMMAND, worker.command_trigger)
-    if isinstance(source, SimCamera) and agent.recorder is not None:
-        agent.recorder.add_metadata(
-            camera.CAMERA_METADATA, camera.camera_metadata(source.intrinsics, source.T_base_camera)
-        )
+    model = camera_record(source, agent.profile)
+    if model is not None and agent.recorder is not None:
+        agent.recorder.add_metadata(camera.CAMERA_METADATA, model)
     return worker
 
 
-def camera_info(worker: CameraWorker) -> dict[str, str] | None:
+def camera_record(source: CameraSource, profile: DroneProfile) -> dict[str, str] | None:
+    """The camera model as the ``camera`` record: a source's own (the simulator's camera knows
+    its truths), else the drone profile's; None when neither has one."""
+    intrinsics = source.intrinsics
+    T_base_camera = getattr(source, "T_base_camera", None)
+    if intrinsics is not None and T_base_camera is not None:
+        return camera.camera_metadata(intrinsics, T_base_camera)
+    model = camera_model(profile)
+    return None if model is None else camera.camera_metadata(*model)
+
+
+def camera_info(worker: CameraWorker, profile: DroneProfile) -> dict[str, str] | None:
     """The ``camera`` field for the agent's ``cmd/info`` reply (None if the model is unknown)."""
-    source = worker.source
-    if isinstance(source, SimCamera):
-        return camera.camera_metadata(source.intrinsics, source.T_base_camera)
-    return None
+    return camera_record(worker.source, profile)

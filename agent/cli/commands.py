@@ -167,25 +167,28 @@ def _record_dir(args: argparse.Namespace) -> Path:
 def agent(args: argparse.Namespace) -> int:
     if not args.sim:
         return _agent_on_drivers(args)
+    if args.profile:
+        raise UsageError("--sim flies the simulator's own drone: leave out --profile")
     from agent.live.agent import run_agent_sim
 
+    drone_id = args.drone_id or "d1"
     return run_agent_sim(
         scenario=args.scenario,
         seed=args.seed,
-        drone_id=args.drone_id,
+        drone_id=drone_id,
         zenoh_connect=args.zenoh_connect,
         record_dir=_record_dir(args),
-        calibration_file=_calibration_file(args),
+        calibration_file=_calibration_file(args, drone_id),
         camera=args.camera,
     )
 
 
-def _calibration_file(args: argparse.Namespace) -> Path:
+def _calibration_file(args: argparse.Namespace, drone_id: str) -> Path:
     from agent.live.calibration import default_calibration_file
 
     if args.calibration_file:
         return Path(args.calibration_file).expanduser()
-    return default_calibration_file(args.drone_id)
+    return default_calibration_file(drone_id)
 
 
 def calibrate(args: argparse.Namespace) -> int:
@@ -263,21 +266,65 @@ def demo(args: argparse.Namespace) -> int:
 
 
 def _agent_on_drivers(args: argparse.Namespace) -> int:
+    """The real drone: its profile is required (there are no defaults for a drone's mount)."""
+    if not args.profile:
+        raise UsageError(
+            "real devices need the drone's profile: tam agent --profile FILE "
+            "(write one with: tam profile init FILE)"
+        )
+    if args.calibration_file:
+        raise UsageError("with --profile, an applied zero angle is written into the profile")
     from agent.live.agent import run_agent
     from agent.live.driver_source import DriverSource
+    from agent.profile import load_profile
 
-    if not (args.lidar and args.motor):
-        raise UsageError("give --sim, or the real sensors: --lidar DEV --motor DEV [--fc SRC]")
-    source = DriverSource(args.lidar, args.motor, args.fc or "udp:127.0.0.1:14550",
-                          zero_angle_rad=args.zero_angle)  # fmt: skip
+    path = Path(args.profile).expanduser()
+    profile = load_profile(path)
+    camera = args.camera or profile.devices.camera.source
+    if camera == "sim":
+        raise UsageError("--camera sim needs the simulated drone (--sim)")
+    source = DriverSource(profile, lidar=args.lidar, motor=args.motor, fc=args.fc)
     return run_agent(
         source,
-        args.drone_id,
+        args.drone_id or profile.drone_id,
         args.zenoh_connect,
         _record_dir(args),
-        calibration_file=_calibration_file(args),
-        camera=args.camera,
+        camera=camera,
+        profile_file=path,
     )
+
+
+def profile_init(args: argparse.Namespace) -> int:
+    """``tam profile init FILE``: the commented template (the hardware's datasheet figures)."""
+    from agent.profile import DroneProfile, render_profile
+
+    out = Path(args.file).expanduser()
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists (use --force to overwrite it)")
+    try:
+        template = DroneProfile(drone_id=args.drone_id)
+    except ValueError as exc:
+        raise UsageError(f"--drone-id: {exc}") from None
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(render_profile(template), encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"cannot write {out}: {exc.strerror}") from None
+    print(
+        f"wrote {out}: edit the ports, measure the laser and camera mounts, then "
+        f"tam profile check {out}"
+    )
+    return 0
+
+
+def profile_check(args: argparse.Namespace) -> int:
+    """``tam profile check FILE``: validate; print what the agent will use and what to do."""
+    from agent.profile import load_profile
+    from agent.profile.report import describe_profile
+
+    path = Path(args.file).expanduser()
+    print(describe_profile(load_profile(path), path), end="")
+    return 0
 
 
 def emulate(args: argparse.Namespace) -> int:

@@ -13,10 +13,6 @@ from agent.cli import commands
 from shared.errors import TamError
 
 EXIT_USER_ERROR = 2
-DRIVER_ZERO_ANGLE_RAD = 0.0375
-"""``tam agent --zero-angle`` default: the emulators' (the simulator's) true zero angle; kept
-here, not imported from ``agent.sim``, so that ``tam`` starts without loading the simulator
-(a test checks they agree)."""
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -66,15 +62,29 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the simulator's scenarios")
     p.set_defaults(handler=commands.scenarios)
 
-    p = sub.add_parser("agent", help="run the onboard agent")
+    p = sub.add_parser(
+        "agent",
+        help="run the onboard agent",
+        description="The onboard agent: the simulated drone (--sim), or a real one described by "
+        "its drone profile (--profile FILE; see tam profile init). Device options override the "
+        "profile's ports.",
+    )
     p.add_argument("--sim", action="store_true", help="use the built-in simulator as sensors")
-    p.add_argument("--lidar", metavar="DEV", help="Hokuyo UTM-30LX serial device")
-    p.add_argument("--motor", metavar="DEV", help="Dynamixel MX-28 serial device")
+    p.add_argument(
+        "--profile",
+        metavar="FILE",
+        help="the drone profile (required with real devices): ports, mounts, camera, zero "
+        "angle, sensor figures; an applied calibration is written back into it",
+    )
+    p.add_argument("--lidar", metavar="DEV", help="Hokuyo UTM-30LX serial device (overrides "
+                   "the profile's)")  # fmt: skip
+    p.add_argument("--motor", metavar="DEV", help="Dynamixel MX-28 serial device (overrides "
+                   "the profile's)")  # fmt: skip
     p.add_argument(
         "--fc",
         metavar="SRC",
-        help="flight controller: udp:HOST:PORT (default "
-        "udp:127.0.0.1:14550) or tcp:HOST:PORT, MAVLink",
+        help="flight controller, MAVLink: udp:HOST:PORT (listen) or tcp:HOST:PORT (overrides "
+        "the profile's)",
     )
     p.add_argument(
         "--camera",
@@ -84,7 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scenario", default="orbit", help="with --sim: the flight, looped")
     p.add_argument("--seed", type=int, default=0, help="with --sim: random seed")
-    p.add_argument("--drone-id", default="d1", help="drone id in Zenoh keys (default d1)")
+    p.add_argument(
+        "--drone-id", help="drone id in Zenoh keys (default: the profile's; d1 with --sim)"
+    )
     p.add_argument(
         "--zenoh-connect",
         action="append",
@@ -95,17 +107,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--calibration-file",
         metavar="PATH",
-        help="where the zero angle is persisted (default ~/.config/tam/<drone-id>.calibration"
-        ".json; a value stored there wins over --zero-angle)",
-    )
-    p.add_argument(
-        "--zero-angle",
-        type=float,
-        default=DRIVER_ZERO_ANGLE_RAD,
-        help="with real sensors: laser zero angle, rad, until a calibration is applied (default: "
-        "the emulators'; see tam calibrate and the /calibration page)",
+        help="with --sim and no --profile: where an applied zero angle is persisted (default "
+        "~/.config/tam/<drone-id>.calibration.json)",
     )
     p.set_defaults(handler=commands.agent)
+
+    p = sub.add_parser("profile", help="drone profiles: write a template, check one")
+    profile_sub = p.add_subparsers(dest="profile_command", metavar="ACTION", required=True)
+    q = profile_sub.add_parser("init", help="write a commented drone-profile template")
+    q.add_argument("file", help="where to write it (.yaml)")
+    q.add_argument("--drone-id", default="d1", help="the drone's id (default d1)")
+    q.add_argument("--force", action="store_true", help="overwrite an existing file")
+    q.set_defaults(handler=commands.profile_init)
+    q = profile_sub.add_parser("check", help="validate a profile and print what it will use")
+    q.add_argument("file", help="the drone profile (.yaml)")
+    q.set_defaults(handler=commands.profile_check)
 
     p = sub.add_parser("server", help="run the ground station server")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")

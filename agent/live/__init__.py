@@ -1,5 +1,7 @@
-"""The live onboard agent (DESIGN §1, issue #4): a sensor source paced in real time, the same
-registration/odometry as ``tam process``, an onboard raw recorder and the Zenoh publisher."""
+"""The live onboard agent: a sensor source (the drivers, or the simulator paced in real time:
+:mod:`agent.live.sim_source`, not imported here so the hardware path never loads the
+simulator), the same registration/odometry as ``tam process``, an onboard raw recorder and the
+Zenoh publisher."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from agent.live.errors import LiveError
 from agent.live.pipeline import LivePipeline, PoseEstimate
 from agent.live.publisher import ZenohPublisher
 from agent.live.recorder import DEFAULT_RECORD_DIR, OnboardRecorder
-from agent.live.sources import SensorSource, SimSource
+from agent.live.sources import SensorSource
 
 __all__ = [
     "DEFAULT_RECORD_DIR",
@@ -18,7 +20,6 @@ __all__ = [
     "OnboardRecorder",
     "PoseEstimate",
     "SensorSource",
-    "SimSource",
     "ZenohPublisher",
     "run_agent_sim",
 ]

@@ -23,13 +23,15 @@ from agent.live.errors import LiveError
 from agent.live.log_transfer import LogTransfer
 from agent.live.monitor import SensorMonitor
 from agent.live.pipeline import LivePipeline, PoseEstimate, RefinedPath
+from agent.live.profile_store import ProfileStore
 from agent.live.publisher import ZenohPublisher
 from agent.live.recorder import DEFAULT_RECORD_DIR, OnboardRecorder
-from agent.live.sources import SensorSource, SimSource
+from agent.live.sources import SensorSource
 from agent.live.status import AgentCounters, SystemLoad, build_status
 from agent.odometry.config import TamConfig
 from agent.odometry.tracker import SweepResult
-from agent.sim.errors import SimError
+from agent.profile import PROFILE_METADATA, DroneProfile, odometry_config, profile_record
+from agent.profile.model import ZeroAngle
 from shared import keys, msgs
 from shared.topics import TOPIC_FC_ODOMETRY
 
@@ -52,20 +54,32 @@ class LiveAgent:
         record_dir: Path | None = DEFAULT_RECORD_DIR,
         config: TamConfig | None = None,
         calibration_file: Path | None = None,
+        *,
+        profile_file: Path | None = None,
     ) -> None:
+        """The drone is ``source.profile`` (its id replaced by ``drone_id``); ``config`` replaces
+        the profile's odometry configuration. An applied zero angle is persisted into
+        ``profile_file`` when given (the profile the drone flies), else ``calibration_file``."""
         try:
             self.drone_id = keys.validate_drone_id(drone_id)
         except keys.ZenohKeyError as exc:
             raise LiveError(str(exc)) from None
         self.source = source
-        self.config = config or TamConfig()
+        profile = source.profile
+        if profile.drone_id != self.drone_id:
+            profile = profile.model_copy(update={"drone_id": self.drone_id})
+        self._profile = profile
+        self._profile_store = ProfileStore(profile_file, profile) if profile_file else None
+        self.config = config or odometry_config(profile)
         self.monitor = SensorMonitor()
         self.publisher = ZenohPublisher(self.drone_id, connect)
         self.camera_model: dict[str, str] | None = None
         """The attached camera's model (``shared.camera.camera_metadata``), for ``cmd/info``."""
+        zero = profile.zero_angle
         self.calibration = AgentCalibration(
-            self.drone_id, source.zero_angle_rad, source.calibration_source, calibration_file
-        )
+            self.drone_id, zero.value_rad, zero.source, calibration_file,
+            store=self._profile_store,
+        )  # fmt: skip
         self.publisher.add_command(
             "info",
             info_handler(
@@ -74,6 +88,7 @@ class LiveAgent:
                 lambda: self.calibration.source,
                 self.config.to_yaml(),
                 lambda: self.camera_model,
+                lambda: profile_record(self.profile),
             ),
         )
         self.pipeline = LivePipeline(
@@ -90,7 +105,10 @@ class LiveAgent:
                 self.drone_id,
                 zero_angle_rad=self.calibration.zero_angle_rad,
                 calibration_source=self.calibration.source,
-                metadata={"agent": {"drone_id": self.drone_id, "config": self.config.to_yaml()}},
+                metadata={
+                    "agent": {"drone_id": self.drone_id, "config": self.config.to_yaml()},
+                    PROFILE_METADATA: profile_record(self.profile),
+                },
             )
         if record_dir is not None:
             transfer = LogTransfer(
@@ -106,6 +124,19 @@ class LiveAgent:
         self._process = psutil.Process()
         self._process.cpu_percent(None)  # first call starts the measurement
         self._status_thread = threading.Thread(target=self._status_loop, name="tam-status")
+
+    @property
+    def profile(self) -> DroneProfile:
+        """The profile in force: the one flown, with the zero angle in force now."""
+        if self._profile_store is not None:
+            return self._profile_store.profile
+        state = self.calibration.state
+        zero = self._profile.zero_angle
+        if state.zero_angle_rad == zero.value_rad and state.source == zero.source:
+            return self._profile
+        return self._profile.model_copy(
+            update={"zero_angle": ZeroAngle(value_rad=state.zero_angle_rad, source=state.source)}
+        )
 
     # -- callbacks ---------------------------------------------------------------------------
 
@@ -149,6 +180,7 @@ class LiveAgent:
             counters,
             load,
             driver_states=_driver_states(self.source),
+            heading_blend=self.pipeline.heading_blend,
         )
 
     def _status_loop(self) -> None:
@@ -230,6 +262,9 @@ def run_agent_sim(
     camera: str | None = None,
 ) -> int:
     """``tam agent --sim``: the simulated drone, looping ``scenario``, until SIGINT/SIGTERM."""
+    from agent.live.sim_source import SimSource
+    from agent.sim.errors import SimError
+
     try:
         source = SimSource(scenario, seed, loop=True)
     except (SimError, LiveError) as exc:
@@ -246,18 +281,23 @@ def run_agent(
     config: TamConfig | None = None,
     calibration_file: Path | None = None,
     camera: str | None = None,
+    profile_file: Path | None = None,
 ) -> int:
     """Run the agent on ``source`` until SIGINT/SIGTERM (or the source ends); ``camera`` is a
-    camera source spec (``sim`` or ``folder:PATH``, see :mod:`agent.camera`)."""
+    camera source spec (``sim`` or ``folder:PATH``, see :mod:`agent.camera`); ``profile_file``
+    receives applied calibrations."""
     from agent.camera import CameraSourceError
     from agent.camera.wiring import attach_camera, camera_info
 
     worker = None
     try:
-        agent = LiveAgent(drone_id, source, zenoh_connect, record_dir, config, calibration_file)
+        agent = LiveAgent(
+            drone_id, source, zenoh_connect, record_dir, config, calibration_file,
+            profile_file=profile_file,
+        )  # fmt: skip
         if camera:
             worker = attach_camera(agent, camera)
-            agent.camera_model = camera_info(worker)
+            agent.camera_model = camera_info(worker, agent.profile)
     except (LiveError, CameraSourceError) as exc:
         logger.error("%s", exc)
         return 2

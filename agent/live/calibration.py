@@ -3,8 +3,9 @@
 Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
 
 - ``calibration``: no payload → JSON ``{"zero_angle_rad", "source", "changed_at", "history"}``;
-  payload ``{"zero_angle_rad": v, "method", "by", "expected_zero_angle_rad"?}`` → validates
-  (finite, in (−π, π]), persists (atomic write), applies to the live pipeline, records a
+  payload ``{"zero_angle_rad": v, "method", "by", "sigma_rad"?, "expected_zero_angle_rad"?}`` →
+  validates (finite, in (−π, π]), persists (atomic write: into the drone profile when the agent
+  flies one, else a calibration file), applies to the live pipeline, records a
   ``calibration_change`` metadata record in the raw log, replies the state now in force.
 - ``calibration/preview``: the last sweep's polar data (ranges, beam angles, encoder angles,
   mount), so a page can re-project it with any candidate zero angle.
@@ -43,6 +44,7 @@ from agent.calibration.buffer import DEFAULT_KEEP_S, RawRing
 from agent.live.commands import CommandError
 from agent.live.pipeline import SweepSnapshot
 from agent.offline.log_data import RawLogData
+from shared.errors import TamError
 from shared.timeutil import NS_PER_S
 
 logger = logging.getLogger(__name__)
@@ -124,6 +126,30 @@ def save_state(path: Path, state: CalibrationState) -> None:
         raise
 
 
+class StateStore(Protocol):
+    """Where the zero angle in force is persisted."""
+
+    def load(self) -> CalibrationState | None: ...
+
+    def save(self, state: CalibrationState, sigma_rad: float | None) -> None:
+        """Persist ``state`` atomically; raises ``OSError`` or a ``TamError`` on failure."""
+
+
+@dataclass(frozen=True, slots=True)
+class CalibrationFile:
+    """A JSON calibration file (:func:`load_state` / :func:`save_state`): the simulated drone's,
+    which flies without a profile file."""
+
+    path: Path
+
+    def load(self) -> CalibrationState | None:
+        return load_state(self.path)
+
+    def save(self, state: CalibrationState, sigma_rad: float | None) -> None:
+        del sigma_rad
+        save_state(self.path, state)
+
+
 def _in_range(v: float) -> bool:
     return math.isfinite(v) and -math.pi < v <= math.pi
 
@@ -161,6 +187,15 @@ def _number(body: dict[str, Any], key: str) -> float:
     return float(v)
 
 
+def _sigma(body: dict[str, Any]) -> float | None:
+    v = body.get("sigma_rad")
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (0.0 <= v < math.pi):
+        raise CommandError(f"{INVALID}sigma_rad must be a number in [0, pi), got {v!r}")
+    return float(v)
+
+
 def _text(body: dict[str, Any], key: str, default: str) -> str:
     v = body.get(key, default)
     if not isinstance(v, str) or not 0 < len(v) <= MAX_TEXT:
@@ -176,15 +211,22 @@ class AgentCalibration:
         drone_id: str,
         zero_angle_rad: float,
         source: str,
-        calibration_file: Path | None,
+        calibration_file: Path | None = None,
         keep_s: float = DEFAULT_KEEP_S,
+        *,
+        store: StateStore | None = None,
     ) -> None:
+        """``store`` persists changes (e.g. :class:`agent.live.profile_store.ProfileStore`);
+        without one, ``calibration_file`` (a :class:`CalibrationFile`) does, if given. A value
+        already stored wins over ``zero_angle_rad``."""
         self.drone_id = drone_id
-        self.file = calibration_file
-        stored = load_state(calibration_file) if calibration_file is not None else None
+        if store is None and calibration_file is not None:
+            store = CalibrationFile(calibration_file)
+        self._store = store
+        stored = store.load() if store is not None else None
         self.state = stored or CalibrationState(wrap_angle(zero_angle_rad), source)
         if stored is not None:
-            logger.info("zero angle %.6f rad from %s", stored.zero_angle_rad, calibration_file)
+            logger.info("zero angle %.6f rad from %s", stored.zero_angle_rad, store)
         self.ring = RawRing(keep_s)
         self._pipeline: _Pipeline | None = None
         self._recorder: _Recorder | None = None
@@ -222,6 +264,7 @@ class AgentCalibration:
         new = _number(body, "zero_angle_rad")
         method = _text(body, "method", "manual")
         by = _text(body, "by", "unknown")
+        sigma = _sigma(body)
         expected = (
             _number(body, "expected_zero_angle_rad") if "expected_zero_angle_rad" in body else None
         )
@@ -235,10 +278,10 @@ class AgentCalibration:
             change = Change(old, new, method, by, time.time())
             history = [*self.state.history, change][-HISTORY_LIMIT:]
             state = CalibrationState(new, method, change.changed_at, history)
-            if self.file is not None:
+            if self._store is not None:
                 try:
-                    save_state(self.file, state)
-                except OSError as exc:
+                    self._store.save(state, sigma)
+                except (OSError, TamError) as exc:
                     raise CommandError(f"cannot persist the calibration: {exc}") from None
             self.state = state
             if self._pipeline is not None:

@@ -7,8 +7,10 @@ error whose payload is the message (UTF-8); any other exception is logged, count
 threads: handlers must be thread-safe and quick (seconds at most).
 
 The agent always serves ``cmd/info`` (:func:`info_handler`): JSON
-``{"drone_id", "zero_angle_rad", "calibration_source", "config_yaml", "version", "camera"}``
-(``camera``: the camera model as :func:`shared.camera.camera_metadata` strings, or null).
+``{"drone_id", "zero_angle_rad", "calibration_source", "config_yaml", "version", "camera",
+"profile_yaml", "profile_hash"}`` (``camera``: the camera model as
+:func:`shared.camera.camera_metadata` strings, or null; ``profile_*``: the drone profile in
+force, as the ``profile`` metadata record of :mod:`agent.profile.store` holds it).
 """
 
 from __future__ import annotations
@@ -83,8 +85,10 @@ def info_handler(
     calibration_source: Callable[[], str],
     config_yaml: str,
     camera: Callable[[], dict[str, str] | None] = lambda: None,
+    profile: Callable[[], dict[str, str] | None] = lambda: None,
 ) -> CommandHandler:
-    """The ``cmd/info`` handler; the calibration is read when asked (it may change in flight)."""
+    """The ``cmd/info`` handler; the calibration and the profile are read when asked (they
+    change when a zero angle is applied)."""
     version = tam_version()
 
     def handle(payload: bytes | None) -> bytes:
@@ -97,6 +101,9 @@ def info_handler(
             "version": version,
             "camera": camera(),
         }
+        record = profile()
+        if record is not None:
+            info["profile_yaml"], info["profile_hash"] = record["yaml"], record["hash"]
         return json.dumps(info).encode("utf-8")
 
     return handle

@@ -1,6 +1,8 @@
 """The real sensors as the live agent's :class:`~agent.live.sources.SensorSource`: the Hokuyo,
-Dynamixel and flight-controller drivers (issue #5), each on its own thread, merged into one
-stream of ``(topic, message)`` for the pipeline and the onboard recorder."""
+Dynamixel and flight-controller drivers, each on its own thread, merged into one stream of
+``(topic, message)`` for the pipeline and the onboard recorder. Everything about the drone (ports,
+servo bus, FC endpoint, the laser mount, the zero angle) comes from its profile; nothing here
+knows the simulator."""
 
 from __future__ import annotations
 
@@ -10,16 +12,19 @@ import queue
 import time
 from collections.abc import Iterator, Mapping
 
-import numpy as np
-import numpy.typing as npt
-
 from agent.drivers.dynamixel import DynamixelDriver
 from agent.drivers.flight_controller import open_flight_controller
 from agent.drivers.hokuyo.driver import HokuyoDriver
-from agent.sim.laser_geometry import T_BASE_LASER_MOUNT
+from agent.profile import DroneProfile, T_base_laser_mount
 from shared import conversions as conv
 from shared import msgs
-from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+from shared.topics import (
+    TOPIC_FC_ODOMETRY,
+    TOPIC_IMU,
+    TOPIC_JOINT_STATES,
+    TOPIC_SCAN,
+    TOPIC_TF_STATIC,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -30,25 +35,36 @@ _CLOSED = object()
 
 
 class DriverSource:
-    """``--lidar DEV --motor DEV --fc SRC``: every driver message, in arrival order."""
+    """The drivers of ``profile``'s devices: every driver message, in arrival order."""
 
     def __init__(
         self,
-        lidar: str,
-        motor: str,
-        fc: str,
-        zero_angle_rad: float,
-        calibration_source: str = "configuration",
-        T_base_mount: npt.NDArray[np.float64] = T_BASE_LASER_MOUNT,
+        profile: DroneProfile,
+        *,
+        lidar: str | None = None,
+        motor: str | None = None,
+        fc: str | None = None,
     ) -> None:
-        self.zero_angle_rad = zero_angle_rad
-        self.calibration_source = calibration_source
-        self.T_base_mount = T_base_mount
+        """``lidar``, ``motor`` and ``fc`` replace the profile's ports (the command line's)."""
+        devices = profile.devices
+        self.profile = profile
+        self.T_base_mount = T_base_laser_mount(profile)
         self._queue: queue.Queue[object] = queue.Queue(QUEUE_SIZE)
         self.dropped = 0
-        self.laser = HokuyoDriver(lidar, lambda m: self._put(TOPIC_SCAN, m))
-        self.servo = DynamixelDriver(motor, lambda m: self._put(TOPIC_JOINT_STATES, m))
-        self.fc = open_flight_controller(fc, lambda m: self._put(TOPIC_FC_ODOMETRY, m))
+        self.laser = HokuyoDriver(lidar or devices.laser.port, lambda m: self._put(TOPIC_SCAN, m))
+        servo = devices.servo
+        self.servo = DynamixelDriver(
+            motor or servo.port,
+            lambda m: self._put(TOPIC_JOINT_STATES, m),
+            protocol=servo.protocol,
+            dxl_id=servo.id,
+            baudrate=servo.baud,
+        )
+        self.fc = open_flight_controller(
+            fc or devices.fc.endpoint,
+            lambda m: self._put(TOPIC_FC_ODOMETRY, m),
+            imu_sink=lambda m: self._put(TOPIC_IMU, m),
+        )
         self._closed = False
 
     def _put(self, topic: str, msg: msgs.Message) -> None:
@@ -97,8 +113,10 @@ class DriverSource:
         }
 
     def driver_states(self) -> Mapping[str, str]:
+        fc = self.fc.health()
         return {
             "laser": self.laser.state,
             "servo": self.servo.health().state,
-            "fc": self.fc.health().state,
+            "fc": fc.state,
+            "imu": fc.imu_state,
         }

@@ -1,4 +1,5 @@
-"""Sensor sources of the live agent: the real-time simulator now, the device drivers later.
+"""Sensor sources of the live agent: the device drivers (:mod:`agent.live.driver_source`) or the
+real-time simulator (:mod:`agent.live.sim_source`).
 
 A source is an iterator of ``(topic, message)`` pairs (raw-log topics and ROS messages of DESIGN
 §4) in arrival order, that ends when :meth:`SensorSource.close` is called (from any thread) or
@@ -7,41 +8,20 @@ the data runs out. The first message should be ``/tf_static`` (``base_link`` →
 
 from __future__ import annotations
 
-import heapq
-import logging
-import queue
-import threading
-import time
 from collections.abc import Iterator, Mapping
 from typing import Protocol
 
-from agent.lidar.geometry import BEAM_COUNT, BEAM_PERIOD_NS
-from agent.sim.runner import event_message, scenario_by_name
-from agent.sim.samples import ScanSample, SimEvent
-from agent.sim.scenarios import Scenario
-from agent.sim.simulator import HangarSimulator
-from shared import conversions as conv
+from agent.profile import DroneProfile
 from shared import msgs
-from shared.topics import TOPIC_TF_STATIC
-
-logger = logging.getLogger(__name__)
 
 SensorMessage = tuple[str, msgs.Message]
-FOREVER_S = 1e9
-"""Simulated duration of a looping source (~31 years): the scenario trajectory repeats itself."""
-SCAN_READOUT_NS = round(BEAM_COUNT * BEAM_PERIOD_NS)
-"""A scan is released once its last beam has been measured: beam 0 + 1081 beam periods."""
-LOOKAHEAD_EVENTS = 6000
-"""Simulated samples generated ahead of the wall clock (~2.5 s; a 1 s chunk takes ~0.15 s)."""
-_POLL_S = 0.2
 
 
 class SensorSource(Protocol):
-    """What the live agent reads its sensors from (simulator or drivers, issue #5)."""
+    """What the live agent reads its sensors from (simulator or drivers)."""
 
-    zero_angle_rad: float
-    """θ = raw encoder angle + this (rad), recorded as the log's ``calibration``."""
-    calibration_source: str
+    profile: DroneProfile
+    """The drone's profile: its mount (the first ``/tf_static``), zero angle, sensor figures."""
 
     def __iter__(self) -> Iterator[SensorMessage]: ...
 
@@ -54,117 +34,3 @@ class SensorSource(Protocol):
     def driver_states(self) -> Mapping[str, str]:
         """Each driver's state by sensor (``laser``, ``servo``, ``fc``), e.g. ``"streaming"``,
         ``"unplugged"``; empty for sources without drivers."""
-
-
-def release_ns(event: SimEvent) -> int:
-    """Wall-clock time at which a real sensor would deliver ``event``."""
-    if isinstance(event, ScanSample):
-        return event.stamp_ns + SCAN_READOUT_NS
-    return event.stamp_ns
-
-
-class SimSource:
-    """The hangar simulator paced in real time, stamps on the wall clock.
-
-    Samples are generated ahead in a thread and each is released when the wall clock reaches
-    :func:`release_ns`. With ``loop`` the scenario's closed trajectory is flown forever by one
-    simulator (RO, servo and time stay continuous); otherwise it ends after the scenario's
-    default duration.
-    """
-
-    def __init__(
-        self,
-        scenario: Scenario | str,
-        seed: int = 0,
-        *,
-        loop: bool = True,
-        start_ns: int | None = None,
-    ) -> None:
-        self.scenario = scenario_by_name(scenario) if isinstance(scenario, str) else scenario
-        self.simulator = HangarSimulator(
-            self.scenario, seed, time.time_ns() if start_ns is None else start_ns
-        )
-        self.zero_angle_rad = self.simulator.true_zero_angle_rad
-        self.calibration_source = "simulator"
-        self._duration_s = FOREVER_S if loop else self.scenario.default_duration_s
-        self._closed = threading.Event()
-        self._ahead: queue.Queue[SimEvent | None] = queue.Queue(maxsize=LOOKAHEAD_EVENTS)
-        self._thread = threading.Thread(target=self._generate, name="sim-source", daemon=True)
-        self._started = False
-
-    @property
-    def start_ns(self) -> int:
-        return self.simulator.start_ns
-
-    def error_counts(self) -> Mapping[str, int]:
-        return {}
-
-    def driver_states(self) -> Mapping[str, str]:
-        return {}
-
-    def close(self) -> None:
-        self._closed.set()
-
-    def _generate(self) -> None:
-        try:
-            for event in self.simulator.events(self._duration_s):
-                while not self._closed.is_set():
-                    try:
-                        self._ahead.put(event, timeout=_POLL_S)
-                        break
-                    except queue.Full:
-                        continue
-                if self._closed.is_set():
-                    return
-        except Exception:
-            logger.exception("simulator failed")
-        self._put_end()
-
-    def _put_end(self) -> None:
-        while not self._closed.is_set():
-            try:
-                self._ahead.put(None, timeout=_POLL_S)
-                return
-            except queue.Full:
-                continue
-
-    def _next_generated(self) -> SimEvent | None:
-        while not self._closed.is_set():
-            try:
-                return self._ahead.get(timeout=_POLL_S)
-            except queue.Empty:
-                continue
-        return None
-
-    def _wait_until(self, t_ns: int) -> bool:
-        """Pace: sleep until the wall clock reaches ``t_ns``; False if closed meanwhile."""
-        while True:
-            remaining_s = (t_ns - time.time_ns()) / 1e9
-            if remaining_s <= 0:
-                return not self._closed.is_set()
-            if self._closed.wait(remaining_s):
-                return False
-
-    def __iter__(self) -> Iterator[SensorMessage]:
-        if self._started:
-            raise RuntimeError("a SimSource is iterated once")
-        self._started = True
-        self._thread.start()
-        sim = self.simulator
-        yield TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount)
-        # Scans are released later than their stamp: merge by release time (stamps are sorted,
-        # and release >= stamp, so an event can wait in the heap only behind earlier releases).
-        pending: list[tuple[int, int, SimEvent]] = []
-        sequence = 0
-        upcoming = self._next_generated()
-        while not self._closed.is_set():
-            while upcoming is not None and (not pending or upcoming.stamp_ns <= pending[0][0]):
-                heapq.heappush(pending, (release_ns(upcoming), sequence, upcoming))
-                sequence += 1
-                upcoming = self._next_generated()
-            if not pending:
-                return
-            t_release, _, event = heapq.heappop(pending)
-            if not self._wait_until(t_release):
-                return
-            yield event_message(event)

@@ -33,7 +33,7 @@ FloatArray = npt.NDArray[np.float64]
 HISTORY_LIMIT = 50
 """Zero-angle changes kept in the profile (older ones live in git or backups, if anywhere)."""
 ZERO_ANGLE_SOURCES = ("uncalibrated", "manual", "wall", "motion", "simulator")
-"""Where a zero angle came from: never measured, typed in, or one of the estimators."""
+"""Where a zero angle usually comes from: never measured, typed in, one of the estimators."""
 DEFAULT_LASER_MOUNT_XYZ_M = (0.10, 0.0, -0.10)
 """The TAM mount's drawing: the laser's spin axis 10 cm ahead of and 10 cm below ``base_link``
 (a template value: measure your drone's)."""
@@ -192,7 +192,10 @@ class ZeroAngle(_Section):
         None, ge=0.0, description="its 1σ (rad); empty: unknown (never calibrated)"
     )
     source: str = Field(
-        "uncalibrated", description=f"where it came from: {', '.join(ZERO_ANGLE_SOURCES)}"
+        "uncalibrated",
+        min_length=1,
+        max_length=80,
+        description=f"where it came from: {', '.join(ZERO_ANGLE_SOURCES)}",
     )
     date: datetime | None = Field(None, description="when it was set (ISO 8601, UTC)")
     by: str | None = Field(None, description="who set it (operator@host, tam calibrate, …)")
@@ -205,13 +208,6 @@ class ZeroAngle(_Section):
     @classmethod
     def _value(cls, v: float) -> float:
         return _zero_angle(v)
-
-    @field_validator("source")
-    @classmethod
-    def _source(cls, v: str) -> str:
-        if v not in ZERO_ANGLE_SOURCES:
-            raise ValueError(f"must be one of {', '.join(ZERO_ANGLE_SOURCES)}, got {v!r}")
-        return v
 
     @property
     def calibrated(self) -> bool:

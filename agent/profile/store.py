@@ -40,7 +40,8 @@ def parse_profile(text: str, where: str = "profile") -> DroneProfile:
         first = exc.errors()[0]
         field = ".".join(str(p) for p in first["loc"]) or "(top level)"
         more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-        raise ProfileError(f"{where}: {field}: {first['msg']}{more}") from None
+        message = str(first["msg"]).removeprefix("Value error, ")
+        raise ProfileError(f"{where}: {field}: {message}{more}") from None
 
 
 def load_profile(path: Path) -> DroneProfile:

@@ -1,18 +1,9 @@
-"""The ``tam`` parser starts without loading the simulator, and its defaults match it."""
+"""The ``tam`` parser starts without loading the simulator."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-
-from agent.cli.main import DRIVER_ZERO_ANGLE_RAD, build_parser
-from agent.sim.scenarios import DEFAULT_ZERO_ANGLE_RAD
-
-
-def test_driver_zero_angle_default_is_the_emulators() -> None:
-    assert DRIVER_ZERO_ANGLE_RAD == DEFAULT_ZERO_ANGLE_RAD
-    args = build_parser().parse_args(["agent", "--lidar", "a", "--motor", "b"])
-    assert args.zero_angle == DEFAULT_ZERO_ANGLE_RAD
 
 
 def test_building_the_parser_loads_neither_the_simulator_nor_scipy() -> None:

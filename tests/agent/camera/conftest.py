@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agent.camera.render import Marker
-from agent.camera.sources import SimCamera
+from agent.camera.sim_camera import SimCamera
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
 from shared import se3

@@ -9,7 +9,7 @@ from PIL import Image
 
 from agent.camera.exif import read_exposure
 from agent.camera.render import find_marker_px
-from agent.camera.sources import SimCamera
+from agent.camera.sim_camera import SimCamera
 from agent.sim.simulator import HangarSimulator
 from agent.sim.world import MATERIAL_GLOSSY
 from shared import camera

@@ -12,7 +12,8 @@ from PIL import Image
 
 from agent.camera.errors import CameraSourceError
 from agent.camera.exif import exif_bytes
-from agent.camera.sources import Capture, FolderCamera, SimCamera, parse_camera_source
+from agent.camera.sim_camera import SimCamera
+from agent.camera.sources import Capture, FolderCamera, parse_camera_source
 from agent.camera.worker import CameraWorker
 from agent.sim.simulator import HangarSimulator
 from shared import camera, msgs, tagging

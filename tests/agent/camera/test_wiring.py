@@ -7,11 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.camera.sources import SimCamera
+from agent.camera.sim_camera import SimCamera
 from agent.camera.wiring import attach_camera, camera_info
 from agent.live.agent import LiveAgent
 from agent.live.commands import CommandError
-from agent.live.sources import SimSource
+from agent.live.sim_source import SimSource
+from agent.profile import camera_model
 from agent.rawlog import RawLogReader
 from shared import camera
 from shared.topics import TOPIC_CAMERA
@@ -34,7 +35,7 @@ def test_sim_camera_images_and_model_are_recorded(tmp_path: Path) -> None:
     k, T = camera.parse_camera_metadata(reader.metadata()[camera.CAMERA_METADATA])
     assert k == worker.source.intrinsics
     np.testing.assert_allclose(T, worker.source.T_base_camera)
-    info = camera_info(worker)
+    info = camera_info(worker, agent.profile)
     assert info is not None and camera.parse_camera_metadata(info)[0] == k
 
 
@@ -44,5 +45,9 @@ def test_a_folder_camera_refuses_the_trigger_command(tmp_path: Path) -> None:
     assert worker.period_s is None
     with pytest.raises(CommandError):
         worker.command_trigger(None)
-    assert camera_info(worker) is None
+    # a folder camera's model is the drone profile's (the SDK knows no intrinsics)
+    assert camera_info(worker, agent.profile) == camera.camera_metadata(
+        *camera_model(agent.profile)  # type: ignore[misc]
+    )
+    assert camera_info(worker, agent.profile.model_copy(update={"camera": None})) is None
     agent.source.close()

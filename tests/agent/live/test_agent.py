@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from agent.live import LiveAgent, SimSource
+from agent.live import LiveAgent
+from agent.live.sim_source import SimSource
+from agent.profile import PROFILE_METADATA, profile_from_record
 from agent.rawlog import RawLogReader
 from shared import keys, msgs
 from shared.pointcloud import pointcloud2_xyz
@@ -159,7 +161,9 @@ def test_stop_removes_token_and_leaves_a_readable_log(flight: Flight) -> None:
     assert flight.agent.recorder is not None
     path: Path = flight.agent.recorder.path
     reader = RawLogReader(path)
-    assert reader.zero_angle_rad() == pytest.approx(flight.source.zero_angle_rad)
+    assert reader.zero_angle_rad() == pytest.approx(flight.source.profile.zero_angle.value_rad)
+    recorded = profile_from_record(reader.metadata()[PROFILE_METADATA])
+    assert recorded == flight.source.profile.model_copy(update={"drone_id": DRONE})
     scans = [m for _, _, m in reader.messages([TOPIC_SCAN])]
     assert len(scans) >= 40 * 3
     assert all(isinstance(m, msgs.LaserScan) and m.ranges.size == 1081 for m in scans)

@@ -12,6 +12,7 @@ import numpy as np
 
 from agent.emulators.fleet import FleetSpec, running_emulators
 from agent.live.driver_source import DriverSource
+from agent.profile import DroneProfile
 from shared import msgs
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
 
@@ -35,8 +36,9 @@ def test_drivers_stream_the_emulated_flight(tmp_path: Path) -> None:
         fc_target=("127.0.0.1", port),
     )
     with running_emulators(spec), HokuyoEmulator(spec.lidar_link, loop_s=10.0):
+        profile = DroneProfile(drone_id="d1")
         source = DriverSource(
-            spec.lidar_link, spec.motor_link, f"udp:127.0.0.1:{port}", zero_angle_rad=0.0375
+            profile, lidar=spec.lidar_link, motor=spec.motor_link, fc=f"udp:127.0.0.1:{port}"
         )
         counts: Counter[str] = Counter()
         first: dict[str, float] = {}

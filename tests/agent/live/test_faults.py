@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from agent.live import LiveAgent, SimSource
+from agent.live import LiveAgent
+from agent.live.sim_source import SimSource
 from agent.live.sources import SensorMessage
 from agent.rawlog import RawLogReader
 from shared import msgs
@@ -27,8 +28,7 @@ class UnpluggableLaser:
 
     def __init__(self, inner: SimSource) -> None:
         self.inner = inner
-        self.zero_angle_rad = inner.zero_angle_rad
-        self.calibration_source = inner.calibration_source
+        self.profile = inner.profile
         self.unplugged = threading.Event()
 
     def __iter__(self) -> Iterator[SensorMessage]:
@@ -94,7 +94,7 @@ def test_no_router_records_and_stops_promptly(tmp_path: Path) -> None:
     assert agent.recorder is not None
     reader = RawLogReader(agent.recorder.path)
     assert TOPIC_SCAN in reader.topics()
-    assert reader.zero_angle_rad() == pytest.approx(agent.source.zero_angle_rad)
+    assert reader.zero_angle_rad() == pytest.approx(agent.source.profile.zero_angle.value_rad)
 
 
 def test_stopped_laser_shows_as_error_within_2_s_and_poses_go_on() -> None:

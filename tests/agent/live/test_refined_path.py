@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from agent.live import LiveAgent, SimSource
+from agent.live import LiveAgent
 from agent.live.pipeline import MAX_PATH_POSES, PATH_PERIOD_NS
+from agent.live.sim_source import SimSource
 from agent.odometry.config import TamConfig
 from agent.offline.log_data import load_raw_log
 from agent.offline.process import ProcessResult, process_log

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from agent.live.cloud import MAX_SWEEP_POINTS, downsample_sweep
-from agent.live.sources import SCAN_READOUT_NS, SimSource
+from agent.live.sim_source import SCAN_READOUT_NS, SimSource
 from shared import msgs
 from shared.pointcloud import pointcloud2_xyz, xyz_pointcloud2
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_SCAN, TOPIC_TF_STATIC

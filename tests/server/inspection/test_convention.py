@@ -14,7 +14,7 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from agent.camera.render import Marker, find_marker_px
-from agent.camera.sources import SimCamera
+from agent.camera.sim_camera import SimCamera
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
 from server import inspection

@@ -57,6 +57,8 @@ SPEED_MIN_SPAN_S = 0.5
 """The speed is judged only over at least this much history (s)."""
 SPEED_WARN_FRACTION = 0.05
 P1_ERROR_OVERHEAT = 0x04
+HW_ERROR_OVERHEATING = 0x04
+"""Overheating: bit 2 of protocol 1.0's status error and of 2.0's Hardware Error Status alike."""
 P2_ERROR_ALERT = 0x80
 
 # (address, size) per protocol.
@@ -78,7 +80,8 @@ class DynamixelHealth:
     """What the status panel shows for the spin motor."""
 
     state: str
-    """ok | connecting | unplugged | no_reply | speed_deviation | hardware_error | stopped"""
+    """ok | connecting | unplugged | no_reply | speed_deviation | hardware_error | overheat
+    (a hardware error with the overheating bit) | stopped"""
     protocol: int | None
     model_number: int | None
     rate_hz: float
@@ -181,7 +184,8 @@ class DynamixelDriver:
             if state == "ok" and age > STALE_AFTER_S:
                 state = "no_reply"
             elif state == "ok" and self._hw_error:
-                state = "hardware_error"
+                overheat = self._hw_error & HW_ERROR_OVERHEATING
+                state = "overheat" if overheat else "hardware_error"
             deviation = self._deviation_locked(speed)
             if state == "ok" and deviation > SPEED_WARN_FRACTION:
                 state = "speed_deviation"

@@ -10,8 +10,8 @@ laser emulator driven by the same simulator sees the same angle); other speeds s
 
 Faults (:class:`DxlFaults`, change them at any time): corrupted checksums, dropped bytes, stall
 (no replies), speed sag, overheat (temperature above the limit, the hardware-error bit, torque
-shut down); :meth:`DynamixelEmulator.unplug` / :meth:`~DynamixelEmulator.replug` close and reopen
-the pty.
+shut down), other hardware errors (their bits, torque shut down);
+:meth:`DynamixelEmulator.unplug` / :meth:`~DynamixelEmulator.replug` close and reopen the pty.
 """
 
 from __future__ import annotations
@@ -114,6 +114,12 @@ class DxlFaults:
     speed_factor: float = 1.0
     """Actual / commanded speed, e.g. 0.92 for an 8 % sag."""
     overheated: bool = False
+    hardware_error: int = 0
+    """Further hardware-error bits the servo reports (e.g. 0x20, overload: the same bit in 1.0's
+    status error and 2.0's Hardware Error Status); torque shuts down as for an overheat."""
+
+    def error_bits(self) -> int:
+        return (HW_ERROR_OVERHEAT if self.overheated else 0) | self.hardware_error
 
 
 class DynamixelEmulator(Worker):
@@ -235,7 +241,7 @@ class DynamixelEmulator(Worker):
         t = self._table
         temperature = OVERHEAT_TEMPERATURE_C if overheated else NORMAL_TEMPERATURE_C
         shutdown = t[P1_SHUTDOWN if self.protocol == _P1 else P2_SHUTDOWN]
-        if overheated and shutdown & HW_ERROR_OVERHEAT and self._torque_on():
+        if shutdown & self.faults.error_bits() and self._torque_on():
             t[P1_TORQUE if self.protocol == _P1 else P2_TORQUE] = 0
             self._update_shaft(now_s)
         angle = self._shaft_angle(now_s)
@@ -254,7 +260,7 @@ class DynamixelEmulator(Worker):
             t[P2_VELOCITY : P2_VELOCITY + 4] = units.to_bytes(4, "little", signed=True)
             t[P2_VOLTAGE : P2_VOLTAGE + 2] = SUPPLY_DECIVOLT.to_bytes(2, "little")
             t[P2_TEMPERATURE] = temperature
-            t[P2_HW_ERROR] = HW_ERROR_OVERHEAT if overheated else 0
+            t[P2_HW_ERROR] = self.faults.error_bits()
 
     # --- packets -------------------------------------------------------------------------------
 
@@ -336,14 +342,12 @@ class DynamixelEmulator(Worker):
         return 0
 
     def _reply(self, error: int, params: bytes) -> None:
-        overheated = self.faults.overheated
+        hw_error = self.faults.error_bits()
         if self.protocol == _P1:
-            body = bytes(
-                [self.dxl_id, len(params) + 2, error | (HW_ERROR_OVERHEAT if overheated else 0)]
-            )
+            body = bytes([self.dxl_id, len(params) + 2, error | hw_error])
             packet = b"\xff\xff" + body + params + bytes([p1_checksum(body + params)])
         else:
-            error |= P2_ERROR_ALERT if overheated else 0
+            error |= P2_ERROR_ALERT if hw_error else 0
             payload = stuff(bytes([_INST_STATUS, error]) + params)
             head = (
                 b"\xff\xff\xfd\x00"

@@ -35,6 +35,7 @@ class SensorMonitor:
         self._encoder: deque[tuple[int, float]] = deque()  # (stamp ns, unwrapped angle rad)
         self._last_raw_rad: float | None = None
         self._unwrapped_rad = 0.0
+        self._counts: dict[str, deque[tuple[int, int]]] = {}
 
     def observe(self, topic: str, msg: msgs.Message, now_ns: int | None = None) -> None:
         now = time.time_ns() if now_ns is None else now_ns
@@ -81,6 +82,21 @@ class SensorMonitor:
             if not arrivals:
                 return float("inf")
             return (now - arrivals[-1]) / NS_PER_S
+
+    def count_rate(self, name: str, total: int, now_ns: int | None = None) -> float:
+        """Note the cumulative counter ``name`` (a driver's corrupt replies, say) at ``total``;
+        returns its increase per second over the last window (0 before a second note, or when
+        the counter went back, as a restarted driver's does)."""
+        now = time.time_ns() if now_ns is None else now_ns
+        with self._lock:
+            notes = self._counts.setdefault(name, deque())
+            notes.append((now, total))
+            while len(notes) > 1 and notes[1][0] <= now - self._window_ns:
+                notes.popleft()  # keep the last note older than the window: a full window
+            (t0, n0), (t1, n1) = notes[0], notes[-1]
+        if t1 <= t0 or n1 < n0:
+            return 0.0
+        return (n1 - n0) * NS_PER_S / (t1 - t0)
 
     def servo_speed(self) -> ServoSpeed | None:
         """Mean speed over the window from encoder positions (None before two samples)."""

@@ -295,6 +295,18 @@ class LivePipeline:
     def queue_depth(self) -> int:
         return self._queue.qsize()
 
+    @property
+    def heading_blend(self) -> str:
+        """The gyro heading blend as the odometry has it (any thread): ``refused`` (the gyro
+        disagreed with RO's turn), ``disabled`` (configured off), ``waiting`` (for the first
+        sweep) or ``on`` (blending whenever gyro samples come)."""
+        blend = self._odometry.heading
+        if blend.refused:
+            return "refused"
+        if not blend.enabled:
+            return "disabled"
+        return "on" if blend.started else "waiting"
+
     def stop(self, timeout_s: float = 5.0) -> None:
         """Stop the worker, then :meth:`settle` (unless the worker is still busy)."""
         self._stopping.set()

@@ -6,14 +6,21 @@ Statuses (``name``) and their keys (``KeyValue.key``, values as decimal strings)
 - ``servo``: ``rate_hz``, ``age_s``, ``speed_rad_s``, ``speed_deviation_pct`` (from π rad/s),
   ``corrupt``
 - ``fc``: ``rate_hz``, ``age_s``
-- ``imu``: ``rate_hz``, ``age_s`` (optional sensor: always OK)
+- ``imu``: ``rate_hz``, ``age_s``
 - ``odometry``: ``sweeps``, ``correspondences``, ``residual_rms_m``, ``degenerate_directions``,
   ``still``, ``processing_ms``, ``queue_depth``, ``dropped``, ``resolves`` (live re-solves of the
-  pose graph so far) and ``resolve_ms`` (the last one's CPU time)
+  pose graph so far), ``resolve_ms`` (the last one's CPU time) and, from the live agent,
+  ``heading_blend`` (``active`` | ``waiting`` | ``off`` | ``refused`` | ``disabled``, see
+  :data:`agent.live.health.HEADING_BLEND_STATES`); before the first sweep only ``sweeps``,
+  ``queue_depth``, ``dropped`` and ``heading_blend``
 - ``system``: ``cpu_percent``, ``rss_mb``, ``publish_errors``, ``record_errors``,
   ``record_dropped``, ``recording``
 
-``level`` is OK/WARN/ERROR per DESIGN §7 (e.g. servo off by more than 5 % → WARN).
+With real drivers ``laser``, ``servo``, ``fc`` and (when the flight controller reports its IMU
+stream) ``imu`` also carry ``driver``: the driver's own state (``streaming``, ``unplugged``, …).
+
+``level`` (OK / WARN / ERROR / STALE) and ``message`` are :mod:`agent.live.health`'s verdict,
+the one place where the thresholds live; the operator's page shows them as they are.
 """
 
 from __future__ import annotations
@@ -21,29 +28,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from agent.live import health as policy
 from agent.live.monitor import SensorMonitor
 from agent.odometry.tracker import SweepHealth
 from shared import conversions as conv
 from shared import msgs
 from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_IMU, TOPIC_JOINT_STATES, TOPIC_SCAN
-
-NOMINAL_LASER_HZ = 40.0
-NOMINAL_ENCODER_HZ = 100.0
-NOMINAL_FC_HZ = 100.0
-RATE_WARN_FRACTION = 0.9
-"""A sensor below 90 % of its nominal rate is WARN."""
-STALE_AFTER_S = 0.5
-"""A sensor silent this long is ERROR (with the 1 Hz status: shown within 1.5 s, DESIGN §7)."""
-SERVO_DEVIATION_WARN_PCT = 5.0
-
-NORMAL_DRIVER_STATES = frozenset({"streaming", "ok"})
-"""Driver states in which a sensor is healthy (Hokuyo ``streaming``; servo and FC ``ok``)."""
-
-OK, WARN, ERROR = (
-    msgs.DiagnosticStatus.OK,
-    msgs.DiagnosticStatus.WARN,
-    msgs.DiagnosticStatus.ERROR,
-)
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,16 +75,17 @@ def _text(value: object) -> str:
     return str(value)
 
 
-def _rate_level(rate_hz: float, nominal_hz: float, age_s: float) -> tuple[int, str]:
-    if age_s > STALE_AFTER_S:
-        return ERROR, "no data" if age_s == float("inf") else f"no data for {age_s:.1f} s"
-    if rate_hz < RATE_WARN_FRACTION * nominal_hz:
-        return WARN, f"slow: {rate_hz:.1f} Hz"
-    return OK, f"{rate_hz:.1f} Hz"
+def _arrivals(monitor: SensorMonitor, topic: str, now_ns: int) -> policy.Arrivals:
+    return policy.Arrivals(monitor.rate_hz(topic, now_ns), monitor.age_s(topic, now_ns))
 
 
-def _rate_age(monitor: SensorMonitor, topic: str, now_ns: int) -> tuple[float, float]:
-    return monitor.rate_hz(topic, now_ns), monitor.age_s(topic, now_ns)
+def _entry(
+    name: str, verdict: policy.Health, hw: str, state: str | None, **values: object
+) -> msgs.DiagnosticStatus:
+    entry = _status(verdict.level, name, verdict.message, hw, **values)
+    if state is not None:
+        entry.values.append(msgs.KeyValue(key="driver", value=state))
+    return entry
 
 
 def build_status(
@@ -106,72 +97,94 @@ def build_status(
     counters: AgentCounters,
     load: SystemLoad,
     driver_states: Mapping[str, str] | None = None,
+    heading_blend: str | None = None,
 ) -> msgs.DiagnosticArray:
-    """``driver_states`` (real sensors): each driver's own state, added as a ``driver`` value and
-    to the message when the driver is not in its normal state."""
+    """The status at ``stamp_ns``. ``driver_states`` (real sensors): each driver's own state by
+    sensor (``laser``, ``servo``, ``fc``, ``imu``; a missing one is judged by its rates alone);
+    ``heading_blend``: :attr:`agent.live.pipeline.LivePipeline.heading_blend`. Notes the error
+    counters in ``monitor`` (their rates over its window judge checksum storms)."""
     states = driver_states or {}
-    laser_hz, laser_age = _rate_age(monitor, TOPIC_SCAN, stamp_ns)
-    level, text = _rate_level(laser_hz, NOMINAL_LASER_HZ, laser_age)
-    laser = _status(
-        level, "laser", text, drone_id, rate_hz=laser_hz, age_s=laser_age,
-        dropped=source_errors.get("laser_dropped", 0),
-        corrupt=source_errors.get("laser_corrupt", 0),
+    laser_in = _arrivals(monitor, TOPIC_SCAN, stamp_ns)
+    laser_corrupt = source_errors.get("laser_corrupt", 0)
+    laser = _entry(
+        "laser",
+        policy.laser_health(
+            laser_in, monitor.count_rate("laser_corrupt", laser_corrupt, stamp_ns),
+            states.get("laser"),
+        ),
+        drone_id, states.get("laser"), rate_hz=laser_in.rate_hz, age_s=laser_in.age_s,
+        dropped=source_errors.get("laser_dropped", 0), corrupt=laser_corrupt,
     )  # fmt: skip
-    servo_hz, servo_age = _rate_age(monitor, TOPIC_JOINT_STATES, stamp_ns)
-    level, text = _rate_level(servo_hz, NOMINAL_ENCODER_HZ, servo_age)
+    servo_in = _arrivals(monitor, TOPIC_JOINT_STATES, stamp_ns)
+    servo_corrupt = source_errors.get("servo_corrupt", 0)
     speed = monitor.servo_speed()
-    speed_rad_s = speed.speed_rad_s if speed else 0.0
-    deviation = speed.deviation_pct if speed else -100.0
-    if level == OK and abs(deviation) > SERVO_DEVIATION_WARN_PCT:
-        level, text = WARN, f"speed off by {deviation:+.1f} %"
-    servo = _status(
-        level, "servo", text, drone_id, rate_hz=servo_hz, age_s=servo_age,
-        speed_rad_s=speed_rad_s, speed_deviation_pct=deviation,
-        corrupt=source_errors.get("servo_corrupt", 0),
+    servo = _entry(
+        "servo",
+        policy.servo_health(
+            servo_in, speed, monitor.count_rate("servo_corrupt", servo_corrupt, stamp_ns),
+            states.get("servo"),
+        ),
+        drone_id, states.get("servo"), rate_hz=servo_in.rate_hz, age_s=servo_in.age_s,
+        speed_rad_s=speed.speed_rad_s if speed else 0.0,
+        speed_deviation_pct=speed.deviation_pct if speed else -100.0, corrupt=servo_corrupt,
     )  # fmt: skip
-    fc_hz, fc_age = _rate_age(monitor, TOPIC_FC_ODOMETRY, stamp_ns)
-    level, text = _rate_level(fc_hz, NOMINAL_FC_HZ, fc_age)
-    fc = _status(level, "fc", text, drone_id, rate_hz=fc_hz, age_s=fc_age)
-    imu_hz, imu_age = _rate_age(monitor, TOPIC_IMU, stamp_ns)
-    imu = _status(OK, "imu", f"{imu_hz:.1f} Hz", drone_id, rate_hz=imu_hz, age_s=imu_age)
-    odometry = _odometry_status(drone_id, health, counters)
+    fc_in = _arrivals(monitor, TOPIC_FC_ODOMETRY, stamp_ns)
+    fc = _entry(
+        "fc", policy.fc_health(fc_in, states.get("fc")), drone_id, states.get("fc"),
+        rate_hz=fc_in.rate_hz, age_s=fc_in.age_s,
+    )  # fmt: skip
+    imu_in = _arrivals(monitor, TOPIC_IMU, stamp_ns)
+    blend = None if heading_blend is None else policy.heading_blend_state(heading_blend, imu_in)
+    imu = _entry(
+        "imu", policy.imu_health(imu_in, states.get("imu"), blend), drone_id, states.get("imu"),
+        rate_hz=imu_in.rate_hz, age_s=imu_in.age_s,
+    )  # fmt: skip
+    odometry = _odometry_status(drone_id, health, counters, monitor, stamp_ns, blend)
+    measures = policy.SystemMeasures(
+        publishing_errors_per_s=monitor.count_rate(
+            "publish_errors", counters.publish_errors, stamp_ns
+        ),
+        record_errors=counters.record_errors,
+        record_dropped=counters.record_dropped,
+        recording=counters.recording,
+    )
+    verdict = policy.system_health(measures)
     system = _status(
-        WARN if counters.publish_errors or counters.record_errors else OK, "system",
-        "recording" if counters.recording else "not recording", drone_id,
+        verdict.level, "system", verdict.message, drone_id,
         cpu_percent=load.cpu_percent, rss_mb=load.rss_mb,
         publish_errors=counters.publish_errors, record_errors=counters.record_errors,
         record_dropped=counters.record_dropped, recording=counters.recording,
     )  # fmt: skip
-    for entry in (laser, servo, fc):
-        state = states.get(entry.name)
-        if state is not None:
-            entry.values.append(msgs.KeyValue(key="driver", value=state))
-            if state not in NORMAL_DRIVER_STATES:
-                entry.message = f"{entry.message} (driver {state})"
-                entry.level = max(entry.level, WARN)
     return msgs.DiagnosticArray(
         header=conv.header(stamp_ns, ""), status=[laser, servo, fc, imu, odometry, system]
     )
 
 
 def _odometry_status(
-    drone_id: str, health: SweepHealth | None, counters: AgentCounters
+    drone_id: str,
+    health: SweepHealth | None,
+    counters: AgentCounters,
+    monitor: SensorMonitor,
+    stamp_ns: int,
+    heading_blend: str | None,
 ) -> msgs.DiagnosticStatus:
+    measures = policy.OdometryMeasures(
+        queue_depth=counters.odometry_queue_depth,
+        dropping_per_s=monitor.count_rate("odometry_dropped", counters.odometry_dropped, stamp_ns),
+    )
+    verdict = policy.odometry_health(health, measures)
+    blend = {} if heading_blend is None else {"heading_blend": heading_blend}
     if health is None:
         return _status(
-            WARN, "odometry", "waiting for the first sweep", drone_id, sweeps=counters.sweeps,
+            verdict.level, "odometry", verdict.message, drone_id, sweeps=counters.sweeps,
             queue_depth=counters.odometry_queue_depth, dropped=counters.odometry_dropped,
+            **blend,
         )  # fmt: skip
-    level, text = OK, "tracking"
-    if health.degenerate_directions:
-        level, text = WARN, f"{health.degenerate_directions} degenerate directions"
-    if counters.odometry_dropped:
-        level, text = WARN, f"{counters.odometry_dropped} samples dropped"
     return _status(
-        level, "odometry", text, drone_id, sweeps=counters.sweeps,
+        verdict.level, "odometry", verdict.message, drone_id, sweeps=counters.sweeps,
         correspondences=health.correspondences, residual_rms_m=health.residual_rms_m,
         degenerate_directions=health.degenerate_directions, still=health.still,
         processing_ms=health.processing_ms, queue_depth=counters.odometry_queue_depth,
         dropped=counters.odometry_dropped, resolves=counters.resolves,
-        resolve_ms=counters.resolve_ms,
+        resolve_ms=counters.resolve_ms, **blend,
     )  # fmt: skip

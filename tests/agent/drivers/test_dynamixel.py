@@ -162,9 +162,18 @@ def test_speed_sag_raises_deviation(rig: Rig) -> None:
 def test_overheat_reports_hardware_error(rig: Rig) -> None:
     emulator, driver, _ = rig
     emulator.faults.overheated = True
-    assert state_becomes(driver, "hardware_error")
+    assert state_becomes(driver, "overheat")
     health = driver.health()
     assert health.hardware_error & 0x04
     assert wait_for(lambda: driver.health().temperature_c == 85.0, REPORT_WITHIN_S)
     emulator.faults.overheated = False
+    assert state_becomes(driver, "ok", 2 * REPORT_WITHIN_S + 1.0)
+
+
+def test_another_hardware_error_is_not_called_an_overheat(rig: Rig) -> None:
+    emulator, driver, _ = rig
+    emulator.faults.hardware_error = 0x20  # overload
+    assert state_becomes(driver, "hardware_error")
+    assert driver.health().hardware_error == 0x20
+    emulator.faults.hardware_error = 0
     assert state_becomes(driver, "ok", 2 * REPORT_WITHIN_S + 1.0)

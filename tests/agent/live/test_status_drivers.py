@@ -18,10 +18,10 @@ def _status(states: dict[str, str] | None) -> dict[str, msgs.DiagnosticStatus]:
 def test_an_unplugged_laser_is_flagged_with_its_driver_state() -> None:
     status = _status({"laser": "disconnected", "servo": "ok", "fc": "ok"})
     laser = status["laser"]
-    assert laser.level >= msgs.DiagnosticStatus.WARN
-    assert "driver disconnected" in laser.message
+    assert laser.level == msgs.DiagnosticStatus.ERROR
+    assert laser.message == "laser unplugged or not answering — reconnecting"
     assert {kv.key: kv.value for kv in laser.values}["driver"] == "disconnected"
-    assert "driver" not in status["servo"].message
+    assert "unplugged" not in status["servo"].message
     assert {kv.key: kv.value for kv in status["servo"].values}["driver"] == "ok"
 
 

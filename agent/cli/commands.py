@@ -29,6 +29,7 @@ def sim(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         zero_angle_true_rad=args.zero_angle_true,
         zero_angle_recorded_rad=args.zero_angle_recorded,
+        recorded_profile=_profile_option(args),
         fc_velocity_bias_scale=args.fc_bias_scale,
     )
     total = sum(counts.values())

@@ -51,6 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
         "as a mis-calibrated agent would record",
     )
     p.add_argument(
+        "--profile",
+        metavar="FILE",
+        help="the drone profile the simulated drone believes, recorded in the log with its laser "
+        "mount and zero angle (a mis-measured mount, a wrong zero angle); default: the "
+        "simulator's truths",
+    )
+    p.add_argument(
         "--fc-bias-scale",
         type=float,
         default=1.0,

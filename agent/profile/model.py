@@ -135,6 +135,8 @@ class CameraDevice(_Section):
 
 
 class Devices(_Section):
+    """Where each device is plugged in (``tam agent``'s device options override these)."""
+
     laser: LaserDevice = LaserDevice()
     servo: ServoDevice = ServoDevice()
     fc: FcDevice = FcDevice()
@@ -218,6 +220,8 @@ PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 
 
 class LaserCharacteristics(_Section):
+    """The laser range finder."""
+
     range_noise_m: PositiveFloat = Field(
         0.01,
         description="1σ range noise (m): the UTM-30LX datasheet's repeatability, σ < 10 mm at "
@@ -226,6 +230,8 @@ class LaserCharacteristics(_Section):
 
 
 class FcCharacteristics(_Section):
+    """The flight controller's own estimate (its odometry, "RO")."""
+
     velocity_bias_sigma_m_s: PositiveFloat = Field(
         0.05,
         description="1σ of the slowly wandering bias of the FC's body velocity (m/s; what makes "
@@ -247,6 +253,8 @@ class FcCharacteristics(_Section):
 
 
 class GyroCharacteristics(_Section):
+    """The flight controller's gyro (``/imu/data``)."""
+
     noise_density_deg_s_sqrt_hz: PositiveFloat = Field(
         0.014,
         description="rate noise density of the FC's gyro (deg/s/√Hz, i.e. its angle random walk "
@@ -255,6 +263,8 @@ class GyroCharacteristics(_Section):
 
 
 class Sensors(_Section):
+    """Noise and drift of this drone's sensors."""
+
     laser: LaserCharacteristics = LaserCharacteristics()
     fc: FcCharacteristics = FcCharacteristics()
     gyro: GyroCharacteristics = GyroCharacteristics()

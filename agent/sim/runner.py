@@ -10,7 +10,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from agent.profile import PROFILE_METADATA, profile_record
+from agent.profile import PROFILE_METADATA, DroneProfile, T_base_laser_mount, profile_record
 from agent.rawlog import RawLogWriter
 from agent.sim.errors import SimError
 from agent.sim.flight_controller import FcNoise
@@ -94,8 +94,14 @@ def write_sim_log(
     zero_angle_true_rad: float | None = None,
     zero_angle_recorded_rad: float | None = None,
     fc_velocity_bias_scale: float = 1.0,
+    recorded_profile: DroneProfile | None = None,
 ) -> dict[str, int]:
     """Simulate ``duration_s`` of ``scenario_name`` into the raw log ``out``.
+
+    ``recorded_profile`` is what the simulated drone's agent believes, recorded as a real
+    drone's would be: the log's profile, its laser mount on ``/tf_static`` and its zero angle in
+    the ``calibration`` record (a mis-measured mount, a wrong zero angle); the simulator's truths
+    stay its own. Default: the simulator's own profile (its truths).
 
     ``zero_angle_true_rad`` overrides the scenario's true zero angle; ``zero_angle_recorded_rad``
     is what the log's ``calibration`` metadata claims (default: the truth), as an agent with a
@@ -106,6 +112,8 @@ def write_sim_log(
     scenario = with_zero_angle(scenario_by_name(scenario_name), zero_angle_true_rad)
     if not duration_s > 0:
         raise SimError(f"--duration must be positive, got {duration_s}")
+    if recorded_profile is not None and zero_angle_recorded_rad is None:
+        zero_angle_recorded_rad = recorded_profile.zero_angle.value_rad
     recorded = with_zero_angle(scenario, zero_angle_recorded_rad).zero_angle_rad
     if not (math.isfinite(fc_velocity_bias_scale) and fc_velocity_bias_scale >= 0.0):
         raise SimError(f"--fc-bias-scale must be >= 0, got {fc_velocity_bias_scale}")
@@ -113,6 +121,9 @@ def write_sim_log(
     sim = HangarSimulator(scenario, seed, fc_noise=fc_noise)
     counts: dict[str, int] = {}
     profile = simulator_profile(sim, zero_angle_rad=recorded)
+    if recorded_profile is not None:
+        zero = recorded_profile.zero_angle.model_copy(update={"value_rad": recorded})
+        profile = recorded_profile.model_copy(update={"zero_angle": zero})
     metadata = {
         PROFILE_METADATA: profile_record(profile),
         "simulation": {
@@ -127,7 +138,7 @@ def write_sim_log(
     # complete (a benchmark reusing its logs would read a truncated one).
     partial = out.with_name(out.name + ".partial")
     try:
-        _simulate(sim, scenario.name, recorded, duration_s, partial, metadata, counts, progress)
+        _simulate(sim, profile, duration_s, partial, metadata, counts, progress)
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
@@ -139,8 +150,7 @@ def write_sim_log(
 
 def _simulate(
     sim: HangarSimulator,
-    name: str,
-    recorded_zero_angle_rad: float,
+    profile: DroneProfile,
     duration_s: float,
     out: Path,
     metadata: dict[str, dict[str, str]],
@@ -153,14 +163,15 @@ def _simulate(
             total=round(duration_s, 1),
             unit="sim s",
             disable=not progress,
-            desc=f"simulating {name}",
+            desc=f"simulating {sim.scenario.name}",
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
         ) as bar,
     ):
+        recorded_zero_angle_rad = profile.zero_angle.value_rad
         mis_set = recorded_zero_angle_rad != sim.true_zero_angle_rad
         source = "simulator (mis-set)" if mis_set else "simulator"
         writer.add_calibration(recorded_zero_angle_rad, source)
-        tf_static = conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount)
+        tf_static = conv.tf_static_msg(sim.start_ns, T_base_laser_mount(profile))
         writer.write(TOPIC_TF_STATIC, tf_static, log_time_ns=sim.start_ns)
         last_s = 0.0
         for event in sim.events(duration_s):

@@ -3,32 +3,37 @@
 // replay.js from WS /ws/replay/<session> with the same event shapes); one shows at a time.
 "use strict";
 
-// "<DiagnosticStatus name>.<KeyValue key>" of the agent's /tam/status (agent/live/status.py;
-// tests/web/test_status_keys.py checks that the agent publishes every one of them).
+// The agent's /tam/status (agent/live/status.py) decides every sensor light: the colour is its
+// level, the text its message (agent/live/health.py holds the thresholds; the page has none).
+// tests/web/test_status_keys.py checks that the agent publishes each status and key named here.
+const SENSOR_LIGHTS = Object.freeze([
+  // [DiagnosticStatus name, row label]
+  ["laser", "laser"],
+  ["servo", "servo"],
+  ["fc", "FC"],
+  ["imu", "IMU"],
+  ["odometry", "odometry"],
+  ["system", "system"],
+]);
+// "<DiagnosticStatus name>.<KeyValue key>" values the page shows besides the messages.
 const STATUS_KEYS = Object.freeze({
-  laserRateHz: "laser.rate_hz",
-  servoSpeedRadS: "servo.speed_rad_s",
-  servoDeviationPct: "servo.speed_deviation_pct",
-  fcRateHz: "fc.rate_hz",
-  degenerateDirections: "odometry.degenerate_directions",
-  residualM: "odometry.residual_rms_m",
+  headingBlend: "odometry.heading_blend",
   laserDropped: "laser.dropped",
   laserCorrupt: "laser.corrupt",
   cpuPercent: "system.cpu_percent",
   memoryMb: "system.rss_mb",
 });
+// DiagnosticStatus level → light: OK, WARN, ERROR, STALE (not measured); anything else grey.
+const LEVEL_LIGHTS = Object.freeze({ 0: "green", 1: "amber", 2: "red", 3: "grey" });
+const LEVEL_NAMES = Object.freeze({ 0: "ok", 1: "warning", 2: "error", 3: "stale" });
 
-// Limits of the traffic lights: [green if within, amber if within, else red].
-const LIMITS = Object.freeze({
-  laserRateHz: { nominal: 40, greenFrac: 0.1, amberFrac: 0.25 },
-  fcRateHz: { nominal: 100, greenFrac: 0.1, amberFrac: 0.3 },
-  servoDeviationPct: { green: 5, amber: 10 },
-  degenerateDirections: { green: 0, amber: 1 },
-  residualM: { green: 0.03, amber: 0.08 },
-  linkAgeS: { green: 1.0, amber: 2.0 },
+// The page's own measurements (the agent cannot see them): the link's silence, the pose's
+// latency to the server, and how old the agent's last status is.
+const PAGE_LIMITS = Object.freeze({
+  linkAgeS: { green: 1.0, amber: 2.0 }, // [green if within, amber if within, else red]
   latencyMs: { green: 150, amber: 500 },
+  statusStaleS: 3.0, // three 1 Hz statuses missed: the agent's lights no longer say anything
 });
-const SERVO_NOMINAL_RAD_S = Math.PI;
 const RECONNECT_MIN_MS = 500;
 const RECONNECT_MAX_MS = 10000;
 const POLL_MS = 3000;
@@ -65,27 +70,10 @@ function number(flat, name) {
   return Number.isFinite(x) ? x : null;
 }
 
-function rateLight(value, lim) {
-  if (value === null) return "grey";
-  const dev = Math.abs(value - lim.nominal) / lim.nominal;
-  return dev <= lim.greenFrac ? "green" : dev <= lim.amberFrac ? "amber" : "red";
-}
-
 function bandLight(value, lim) {
   if (value === null) return "grey";
   const a = Math.abs(value);
   return a <= lim.green ? "green" : a <= lim.amber ? "amber" : "red";
-}
-
-function worst(...lights) {
-  const order = ["red", "amber", "green", "grey"];
-  const known = lights.filter((l) => l !== "grey");
-  if (known.length === 0) return "grey";
-  return order.find((l) => known.includes(l));
-}
-
-function fmt(value, digits, unit) {
-  return value === null ? "—" : `${value.toFixed(digits)} ${unit}`;
 }
 
 // Epoch time from the API (seconds, ms or ns) → ms.
@@ -98,46 +86,44 @@ function epochMs(t) {
   return x * 1000; // s
 }
 
-function lightRows(d, nowMs) {
-  const flat = flattenStatus(d.status);
-  const laser = number(flat, "laserRateHz");
-  const fc = number(flat, "fcRateHz");
-  const speed = number(flat, "servoSpeedRadS");
-  let dev = number(flat, "servoDeviationPct");
-  if (dev === null && speed !== null) {
-    dev = (100 * (Math.abs(speed) - SERVO_NOMINAL_RAD_S)) / SERVO_NOMINAL_RAD_S;
+function agentLight(d, name, label, nowMs) {
+  // One agent status as [label, light, text, title]: its level's colour and its message; grey
+  // once the agent's statuses stopped coming (the last verdict no longer holds).
+  const entry = d.status && typeof d.status === "object" ? d.status[name] : null;
+  if (!entry || typeof entry !== "object") return [label, "grey", "not reported", "not reported"];
+  const message = typeof entry.message === "string" ? entry.message : "";
+  const level = Number(entry.level);
+  const values = entry.values && typeof entry.values === "object" ? entry.values : {};
+  const driver = typeof values.driver === "string" ? ` · driver ${values.driver}` : "";
+  const ageS = d.statusMs === null ? null : (nowMs - d.statusMs) / 1000;
+  if (ageS !== null && ageS > PAGE_LIMITS.statusStaleS) {
+    return [label, "grey", `no status for ${ageS.toFixed(0)} s (last: ${message})`, "stale"];
   }
-  const degenerate = number(flat, "degenerateDirections");
-  const residual = number(flat, "residualM");
+  const light = LEVEL_LIGHTS[level] ?? "grey";
+  return [label, light, message || "—", `${LEVEL_NAMES[level] ?? "unknown"}${driver}`];
+}
+
+function lightRows(d, nowMs) {
   const ageS = d.lastMsgMs === null ? null : (nowMs - d.lastMsgMs) / 1000;
   const poseMs = d.pose ? epochMs(d.pose.t) : null;
   const latency = d.latencyMs;
-  const linkLight = !d.online ? "red" : ageS === null ? "grey" : bandLight(ageS, LIMITS.linkAgeS);
+  const linkLight = !d.online ? "red" : ageS === null ? "grey" : bandLight(ageS, PAGE_LIMITS.linkAgeS);
+  const linkText = d.online ? `last ${ageS === null ? "—" : ageS.toFixed(1) + " s"}` : "lost";
   return [
-    ["laser", rateLight(laser, LIMITS.laserRateHz), fmt(laser, 1, "Hz")],
-    [
-      "servo",
-      bandLight(dev, LIMITS.servoDeviationPct),
-      speed === null && dev === null
-        ? "—"
-        : `${fmt(speed, 2, "rad/s")} (${dev === null ? "—" : dev.toFixed(1) + " %"})`,
-    ],
-    ["FC", rateLight(fc, LIMITS.fcRateHz), fmt(fc, 0, "Hz")],
-    [
-      "odometry",
-      worst(
-        bandLight(degenerate, LIMITS.degenerateDirections),
-        bandLight(residual, LIMITS.residualM),
-      ),
-      `${degenerate === null ? "—" : degenerate} degenerate, ${fmt(residual, 3, "m")}`,
-    ],
-    ["link", linkLight, d.online ? `last ${ageS === null ? "—" : ageS.toFixed(1) + " s"}` : "lost"],
+    ...SENSOR_LIGHTS.map(([name, label]) => agentLight(d, name, label, nowMs)),
+    ["link", linkLight, linkText, "the page's own measurement"],
     [
       "latency",
-      bandLight(latency, LIMITS.latencyMs),
+      bandLight(latency, PAGE_LIMITS.latencyMs),
       latency === null || poseMs === null ? "—" : `${latency.toFixed(0)} ms`,
+      "pose stamp to the server, the page's own measurement",
     ],
   ];
+}
+
+function headingBlendText(d) {
+  const blend = flattenStatus(d.status)[STATUS_KEYS.headingBlend];
+  return typeof blend === "string" && blend ? `heading blend ${blend}` : "";
 }
 
 function extraText(d) {
@@ -163,7 +149,16 @@ function drone(view, id) {
     card.dataset.drone = id;
     card.querySelector(".drone-id").textContent = id;
     document.getElementById(view.containerId).appendChild(card);
-    d = { online: false, lastMsgMs: null, pose: null, status: {}, latencyMs: null, card };
+    d = {
+      online: false,
+      lastMsgMs: null,
+      pose: null,
+      status: {},
+      statusMs: null, // when the shown status arrived, in the view's clock
+      statusJson: "",
+      latencyMs: null,
+      card,
+    };
     view.drones.set(id, d);
   }
   return d;
@@ -176,7 +171,16 @@ function applyRecord(view, rec) {
   const seen = epochMs(rec.last_seen);
   if (seen !== null && seen > EPOCH_2001_MS) d.lastMsgMs = Math.max(d.lastMsgMs ?? 0, Math.min(seen, Date.now()));
   if (rec.pose) setPose(d, rec.pose, false);
-  if (rec.status) d.status = rec.status;
+  if (rec.status) setStatus(d, rec.status, d.lastMsgMs ?? Date.now(), false);
+}
+
+// A status event is a new status; a polled record may repeat the one shown, and only a changed
+// one (the agent's carry rates, so each new one differs) restarts the status's age.
+function setStatus(d, status, atMs, isNew) {
+  const json = JSON.stringify(status);
+  if (isNew || json !== d.statusJson || d.statusMs === null) d.statusMs = atMs;
+  d.statusJson = json;
+  d.status = status;
 }
 
 // End-to-end latency: the pose's own stamp to its arrival at the server (the event's last_seen),
@@ -204,15 +208,17 @@ function renderCards(view, nowMs) {
       : "position —";
     const body = c.querySelector(".lights tbody");
     body.replaceChildren(
-      ...lightRows(d, nowMs).map(([name, light, text]) => {
+      ...lightRows(d, nowMs).map(([name, light, text, title]) => {
         const tr = document.createElement("tr");
         tr.dataset.light = name;
-        tr.innerHTML = `<td><span class="light light-${light}" title="${light}"></span></td><th></th><td class="mono"></td>`;
+        tr.innerHTML = `<td><span class="light light-${light}"></span></td><th></th><td class="message"></td>`;
+        tr.children[0].firstElementChild.title = title;
         tr.children[1].textContent = name;
         tr.children[2].textContent = text;
         return tr;
       }),
     );
+    c.querySelector(".heading-blend").textContent = headingBlendText(d);
     c.querySelector(".extra").textContent = extraText(d);
     if (!d.online) lost.push(id);
   }
@@ -263,7 +269,7 @@ function handleEvent(view, ev) {
       setPose(d, ev.pose || ev, view.live, ev.last_seen);
       break;
     case "status":
-      d.status = ev.status ?? ev.values ?? {};
+      setStatus(d, ev.status ?? ev.values ?? {}, d.lastMsgMs, true);
       break;
     case "online":
       d.online = true;

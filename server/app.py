@@ -33,7 +33,7 @@ from pydantic import SecretStr
 from server.auth import Sessions
 from server.ingest import ZenohIngest
 from server.live import LiveHub
-from server.routes import auth, drones, health, ui, ws
+from server.routes import auth, drones, health, profiles, ui, ws
 from server.settings import ServerSettings
 from server.state import DroneRegistry
 
@@ -114,7 +114,7 @@ def create_app(
     app.state.startup_hooks = []
     app.state.shutdown_hooks = []
     app.add_exception_handler(RequestValidationError, _validation_error)
-    for module in (health, auth, drones, ws, ui):
+    for module in (health, auth, drones, profiles, ws, ui):
         app.include_router(module.router)
     ui.mount_static(app, settings.web_dir)
     for extension in extensions:

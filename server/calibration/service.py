@@ -46,6 +46,15 @@ def check_zero_angle(value: Any, name: str = "zero_angle_rad") -> float:
     return v
 
 
+def check_sigma(value: Any) -> float:
+    """A zero angle's 1σ: a finite number in [0, π) rad, else :class:`InvalidValue`."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InvalidValue(f"sigma_rad must be a number, got {value!r}")
+    if not (math.isfinite(value) and 0.0 <= value < math.pi):
+        raise InvalidValue(f"sigma_rad must be finite and in [0, pi) rad, got {value!r}")
+    return float(value)
+
+
 def speed_m_s(state: DroneState) -> float:
     """Horizontal+vertical speed over the last second of the drone's pose track (0 if unknown)."""
     times, positions = state.trajectory.times_ns(), state.trajectory.positions()
@@ -110,10 +119,13 @@ class CalibrationService:
         expected_zero_angle_rad: Any = None,
         method: str = "manual",
         by: str = "operator",
+        sigma_rad: Any = None,
     ) -> dict[str, Any]:
         """Set the zero angle on the agent; returns the agent's state after the change."""
         value = check_zero_angle(zero_angle_rad)
         body: dict[str, Any] = {"zero_angle_rad": value, "method": method, "by": by}
+        if sigma_rad is not None:
+            body["sigma_rad"] = check_sigma(sigma_rad)
         if expected_zero_angle_rad is not None:
             body["expected_zero_angle_rad"] = check_zero_angle(
                 expected_zero_angle_rad, "expected_zero_angle_rad"

@@ -1,5 +1,6 @@
 """Ask a drone's agent for its configuration (``cmd/info``, DESIGN §5) over the server's Zenoh
-session, as flight metadata records ``calibration``, ``agent`` and (with a camera) ``camera``."""
+session, as flight metadata records ``calibration``, ``agent``, ``profile`` (the drone profile
+in force) and (with a camera) ``camera``."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import logging
 import math
 from typing import Any
 
+from agent.profile import PROFILE_METADATA, ProfileError, profile_from_record
 from agent.rawlog import calibration_metadata
 from server.flights.stats import AGENT_METADATA, CALIBRATION_METADATA
 from shared import camera
@@ -48,6 +50,14 @@ def info_records(info: dict[str, Any]) -> dict[str, dict[str, str]]:
     records[AGENT_METADATA] = {
         key: str(info[key]) for key in ("drone_id", "version", "config_yaml") if key in info
     }
+    record = {"yaml": info.get("profile_yaml"), "hash": info.get("profile_hash")}
+    if isinstance(record["yaml"], str) and isinstance(record["hash"], str):
+        try:
+            profile_from_record(record, "cmd/info")
+        except ProfileError as exc:
+            log.warning("unusable drone profile in cmd/info: %s", exc)
+        else:
+            records[PROFILE_METADATA] = {"yaml": record["yaml"], "hash": record["hash"]}
     model = info.get(camera.CAMERA_METADATA)
     if isinstance(model, dict):
         try:

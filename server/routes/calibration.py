@@ -28,6 +28,8 @@ class CalibrationPut(BaseModel):
     confirm_flying: StrictBool = False
     expected_zero_angle_rad: Any = None
     method: str = "manual"
+    sigma_rad: Any = None
+    """The value's 1σ (rad) when it comes from an estimate; recorded in the drone profile."""
 
 
 class EstimatePost(BaseModel):
@@ -71,6 +73,7 @@ async def put_calibration(
             confirm_flying=body.confirm_flying,
             expected_zero_angle_rad=body.expected_zero_angle_rad,
             method=body.method[:40] or "manual",
+            sigma_rad=body.sigma_rad,
             by=f"operator@{client}",
         )
     )

@@ -16,6 +16,7 @@ from server.deps import OperatorDep, ViewerDep
 from server.flights import FlightBusy, FlightError, FlightLibrary, FlightNotFound, RecordingRefused
 from server.flights.download import RangeNotSatisfiable, iter_file, parse_range
 from server.flights.stats import FlightInfo
+from server.routes.profiles import PROFILE_METADATA, profile_response
 from shared.keys import ZenohKeyError, validate_drone_id
 from shared.tum import format_tum
 
@@ -87,6 +88,16 @@ async def get_flight(flight_id: str, library: LibraryDep, _: ViewerDep) -> Fligh
         return await run_in_threadpool(library.info, flight_id)
     except FlightNotFound as exc:
         raise _not_found(exc) from None
+
+
+@router.get("/{flight_id}/profile.yaml")
+async def download_profile(flight_id: str, library: LibraryDep, _: ViewerDep) -> Response:
+    """The drone profile the flight was flown with (404 when its drone sent none)."""
+    try:
+        info = await run_in_threadpool(library.info, flight_id)
+    except FlightNotFound as exc:
+        raise _not_found(exc) from None
+    return profile_response(info.metadata.get(PROFILE_METADATA), f"{flight_id}.profile.yaml")
 
 
 @router.delete("/{flight_id}")

@@ -32,3 +32,14 @@ def test_no_or_malformed_camera_is_left_out() -> None:
     assert "camera" not in info_records({"drone_id": "d1", "camera": None})
     assert "camera" not in info_records({"drone_id": "d1", "camera": {"intrinsics": "{"}})
     assert "calibration" not in info_records({"zero_angle_rad": float("nan")})
+
+
+def test_the_drones_profile_is_recorded_when_its_hash_matches() -> None:
+    from agent.profile import DroneProfile, profile_record
+
+    record = profile_record(DroneProfile(drone_id="d1"))
+    info = {"drone_id": "d1", "profile_yaml": record["yaml"], "profile_hash": record["hash"]}
+    assert info_records(info)["profile"] == record
+    altered = {**info, "profile_yaml": record["yaml"].replace("d1", "d2")}
+    assert "profile" not in info_records(altered)
+    assert "profile" not in info_records({"drone_id": "d1", "profile_yaml": 3})

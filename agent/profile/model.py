@@ -85,7 +85,7 @@ class Transform(_Section):
             warnings.simplefilter("ignore", UserWarning)  # axis; scipy's choice is equivalent
             rpy = Rotation.from_matrix(M[:3, :3]).as_euler("xyz", degrees=True)
         xyz = tuple(round(float(x), 12) for x in M[:3, 3])
-        return cls(xyz_m=xyz, rpy_deg=tuple(round(float(a), 9) + 0.0 for a in rpy))  # type: ignore[arg-type]
+        return cls(xyz_m=xyz, rpy_deg=tuple(round(float(a), 9) + 0.0 for a in rpy))
 
 
 class LaserDevice(_Section):

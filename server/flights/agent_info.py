@@ -50,14 +50,14 @@ def info_records(info: dict[str, Any]) -> dict[str, dict[str, str]]:
     records[AGENT_METADATA] = {
         key: str(info[key]) for key in ("drone_id", "version", "config_yaml") if key in info
     }
-    record = {"yaml": info.get("profile_yaml"), "hash": info.get("profile_hash")}
-    if isinstance(record["yaml"], str) and isinstance(record["hash"], str):
+    text, digest = info.get("profile_yaml"), info.get("profile_hash")
+    if isinstance(text, str) and isinstance(digest, str):
         try:
-            profile_from_record(record, "cmd/info")
+            profile_from_record({"yaml": text, "hash": digest}, "cmd/info")
         except ProfileError as exc:
             log.warning("unusable drone profile in cmd/info: %s", exc)
         else:
-            records[PROFILE_METADATA] = {"yaml": record["yaml"], "hash": record["hash"]}
+            records[PROFILE_METADATA] = {"yaml": text, "hash": digest}
     model = info.get(camera.CAMERA_METADATA)
     if isinstance(model, dict):
         try:

@@ -333,6 +333,9 @@ def emulate(args: argparse.Namespace) -> int:
 
     chosen = (args.lidar, args.motor, args.fc)
     everything = not any(chosen)  # no flag: all three
+    host, _, port = args.fc_target.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"--fc-target must be HOST:PORT, got {args.fc_target!r}")
     spec = FleetSpec(
         lidar=args.lidar or everything,
         motor=args.motor or everything,
@@ -340,5 +343,8 @@ def emulate(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         seed=args.seed,
         motor_protocol=args.protocol,
+        lidar_link=args.lidar_link,
+        motor_link=args.motor_link,
+        fc_target=(host, int(port)),
     )
     return run_fleet(spec)

@@ -217,6 +217,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="orbit")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--protocol", type=int, choices=(1, 2), default=1, help="servo protocol")
+    p.add_argument(
+        "--lidar-link", default="/tmp/ttyURG", metavar="PATH", help="the laser's pty link"
+    )
+    p.add_argument(
+        "--motor-link", default="/tmp/ttyDXL", metavar="PATH", help="the servo's pty link"
+    )
+    p.add_argument(
+        "--fc-target",
+        default="127.0.0.1:14550",
+        metavar="HOST:PORT",
+        help="where the FC sends its MAVLink datagrams (default 127.0.0.1:14550)",
+    )
     p.set_defaults(handler=commands.emulate)
     return parser
 

@@ -105,19 +105,48 @@ def pose_stamped_msg(stamp_ns: int, T_odom_base: npt.ArrayLike) -> msgs.PoseStam
 
 def imu_msg(
     stamp_ns: int,
-    R_odom_base: npt.ArrayLike,
+    R_odom_base: npt.ArrayLike | None,
     angular_velocity_base: npt.ArrayLike,
     linear_acceleration_base: npt.ArrayLike,
+    *,
+    orientation_covariance: npt.ArrayLike | None = None,
+    angular_velocity_covariance: npt.ArrayLike | None = None,
+    linear_acceleration_covariance: npt.ArrayLike | None = None,
 ) -> msgs.Imu:
-    T = np.eye(4)
-    T[:3, :3] = R_odom_base
-    _, q = se3.to_translation_quaternion(T)
+    """``sensor_msgs/Imu`` in ``base_link``: gyro rad/s, specific force m/s² (FLU, REP-145).
+
+    ``R_odom_base`` is the fused orientation; ``None`` means there is none: identity quaternion
+    and ``orientation_covariance[0] = -1``, as sensor_msgs/Imu asks. Covariances are 3×3 (or
+    9 row-major) in the units squared; ``None`` leaves all zeros, "unknown" by that convention.
+    """
+    if R_odom_base is None:
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+        orientation_cov = np.zeros(9)
+        orientation_cov[0] = -1.0
+    else:
+        T = np.eye(4)
+        T[:3, :3] = R_odom_base
+        _, q = se3.to_translation_quaternion(T)
+        orientation_cov = _covariance(orientation_covariance)
     return msgs.Imu(
         header=header(stamp_ns, FRAME_BASE),
         orientation=msgs.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+        orientation_covariance=orientation_cov,
         angular_velocity=_vector3(angular_velocity_base),
+        angular_velocity_covariance=_covariance(angular_velocity_covariance),
         linear_acceleration=_vector3(linear_acceleration_base),
+        linear_acceleration_covariance=_covariance(linear_acceleration_covariance),
     )
+
+
+def _covariance(cov: npt.ArrayLike | None) -> FloatArray:
+    """A 3×3 covariance as the 9 row-major float64 a ROS message carries (``None``: zeros)."""
+    if cov is None:
+        return np.zeros(9)
+    flat = np.asarray(cov, dtype=np.float64).reshape(-1)
+    if flat.size != 9:
+        raise ValueError(f"a 3x3 covariance has 9 elements, got {flat.size}")
+    return flat.copy()
 
 
 def tf_static_msg(stamp_ns: int, T_base_mount: npt.ArrayLike) -> msgs.TFMessage:

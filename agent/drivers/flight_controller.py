@@ -1,70 +1,112 @@
-"""Flight-controller odometry (RO) for ``/fc/odometry``, from the simulator or MAVLink.
+"""The flight controller over MAVLink: its odometry (RO) for ``/fc/odometry``, its IMU for
+``/imu/data``.
 
-:func:`open_flight_controller` picks the source from the ``--fc`` value: ``sim`` (the hangar
-simulator's RO paced on the wall clock) or ``udp:HOST:PORT`` (listen for MAVLink datagrams, as
-QGroundControl does on 14550) / ``tcp:HOST:PORT`` (connect, reconnect with backoff). MAVLink
-(pymavlink's v2 ``common`` dialect) provides ODOMETRY (preferred: LOCAL_NED / BODY_FRD) or
-LOCAL_POSITION_NED + ATTITUDE; both become ``nav_msgs/Odometry`` ``odom`` → ``base_link`` in
-ENU/FLU via :mod:`agent.drivers.mavlink_frames`. FC times are mapped to the host clock by the
-smallest observed delay (tracking slow drift; a jump, e.g. an FC reboot, resets it).
+Interface::
+
+    source = open_flight_controller(spec, odometry_sink, imu_sink=None, *, imu_noise=None)
+    source.start()            # the reading thread; returns the source
+    source.health()           # FcHealth (agent.drivers.mavlink_health), any thread
+    source.close()            # stops the thread, releases the socket
+
+``spec`` is ``udp:HOST:PORT`` (bind there and listen for datagrams, as QGroundControl does on
+14550) or ``tcp:HOST:PORT`` (connect; reconnect with backoff). ``odometry_sink`` receives
+``nav_msgs/Odometry`` ``odom`` → ``base_link`` (ENU/FLU) from ODOMETRY (LOCAL_NED / BODY_FRD,
+preferred) or LOCAL_POSITION_NED + ATTITUDE. ``imu_sink`` receives ``sensor_msgs/Imu`` in
+``base_link``: FLU gyro (rad/s) and specific force (m/s²) from HIGHRES_IMU, or from SCALED_IMU
+when the FC sends that and no HIGHRES_IMU; the orientation of the latest ATTITUDE (so up to one
+ATTITUDE period older than the sample); covariances as :mod:`agent.drivers.mavlink_imu` says.
+Without an ``imu_sink`` the IMU is still asked for and its health shown, its samples dropped.
+Sinks run on the reading thread; one that raises is logged and the driver goes on.
+
+The FC is the first autopilot whose HEARTBEAT is heard (its system and component id); from
+then on, messages of other systems on the link (a second vehicle, a ground station) are
+ignored. The driver asks it with MAV_CMD_SET_MESSAGE_INTERVAL for HIGHRES_IMU and ATTITUDE at
+100 Hz — over UDP to the address its heartbeats come from, over TCP on the connection — again
+every 2 s while the IMU does not flow, and for SCALED_IMU too if HIGHRES_IMU is refused
+(:mod:`agent.drivers.mavlink_requests`). The answers are logged and kept in the health; the
+IMU's state there (ok | waiting | no_data | unsupported | stopped) is its own, apart from the
+odometry's (:class:`~agent.drivers.mavlink_health.FcHealth`).
+
+FC stamps are mapped to the host clock by the smallest observed delay, one mapping per FC time
+base (:mod:`agent.drivers.mavlink_clock`). Frames: :mod:`agent.drivers.mavlink_frames`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import socket
-import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from agent.drivers import mavlink_frames as frames
-from agent.sim.samples import FcSample
-from agent.sim.simulator import HangarSimulator
+from agent.drivers.mavlink_clock import FcClock, FcClocks
+from agent.drivers.mavlink_health import ERROR_KINDS, FcHealth, FcMonitor
+from agent.drivers.mavlink_imu import (
+    HIGHRES_IMU,
+    IMU_INTERVAL_US,
+    IMU_MESSAGE_IDS,
+    SCALED_IMU,
+    ImuNoise,
+    ImuReading,
+    imu_message,
+    reading_from_highres,
+    reading_from_scaled,
+)
+from agent.drivers.mavlink_requests import (
+    MessageIntervalRequests,
+    message_name,
+    refused,
+    result_name,
+)
 from agent.worker import Worker
 from shared import conversions, msgs
 from shared.errors import TamError
 
+__all__ = [
+    "ERROR_KINDS",
+    "FcClock",
+    "FcHealth",
+    "FlightControllerError",
+    "FlightControllerSource",
+    "ImuNoise",
+    "MavlinkFlightController",
+    "open_flight_controller",
+]
+
 logger = logging.getLogger(__name__)
 
 OdometrySink = Callable[[msgs.Odometry], None]
+ImuSink = Callable[[msgs.Imu], None]
 RECV_TIMEOUT_S = 0.2
+"""The reading thread wakes at least this often to send due requests and notice close()."""
 RECV_BYTES = 65536
-STALE_AFTER_S = 0.5
-RATE_WINDOW_S = 1.0
 ODOMETRY_PREFERRED_FOR_S = 1.0
 """While ODOMETRY arrived this recently, LOCAL_POSITION_NED + ATTITUDE are ignored."""
-CLOCK_DRIFT_NS_PER_MESSAGE = 1_000
-"""The host−FC offset may grow this much per message (100 ppm at 100 Hz)."""
-CLOCK_RESET_NS = 1_000_000_000
+HIGHRES_PREFERRED_FOR_S = 1.0
+"""While HIGHRES_IMU arrived this recently, SCALED_IMU is ignored."""
+ATTITUDE_STALE_AFTER_S = 0.5
+"""An IMU sample takes its orientation from an ATTITUDE at most this old, else it has none."""
 BACKOFF_MIN_S = 0.1
 BACKOFF_MAX_S = 2.0
+COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+"""We speak as the vehicle's onboard computer: the FC's system id, component 191."""
+NS_PER_S = 1_000_000_000
 NS_PER_US = 1_000
 NS_PER_MS = 1_000_000
+REQUESTED = (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
 
 
 class FlightControllerError(TamError):
     """A bad ``--fc`` value."""
 
 
-@dataclass(frozen=True)
-class FcHealth:
-    """What the status panel shows for the flight controller."""
-
-    state: str
-    """ok | waiting | no_data | stopped"""
-    rate_hz: float
-    errors: dict[str, int]
-    last_message_age_s: float
-    heartbeat_age_s: float
-
-
 class FlightControllerSource(Protocol):
-    """One interface for every ``--fc``: odometry messages go to the sink given at creation."""
+    """What :func:`open_flight_controller` returns: messages go to the sinks given at creation."""
 
     def start(self) -> FlightControllerSource: ...
 
@@ -73,112 +115,56 @@ class FlightControllerSource(Protocol):
     def health(self) -> FcHealth: ...
 
 
-class _Monitor:
-    """Rates, ages and counters shared by both sources."""
-
-    def __init__(self, sink: OdometrySink) -> None:
-        self._sink = sink
-        self.lock = threading.Lock()
-        self.errors: dict[str, int] = dict.fromkeys(
-            ("bad_data", "unsupported_frame", "disconnect"), 0
-        )
-        self._stamps: list[int] = []
-        self.last_ns = 0
-        self.heartbeat_ns = 0
-        self.stopped = False
-
-    def emit(self, msg: msgs.Odometry) -> None:
-        now = time.time_ns()
-        with self.lock:
-            self.last_ns = now
-            self._stamps.append(now)
-            if len(self._stamps) > 1000:
-                del self._stamps[:500]
-        try:
-            self._sink(msg)
-        except Exception:
-            logger.exception("odometry sink failed")
-
-    def count(self, kind: str) -> None:
-        with self.lock:
-            self.errors[kind] += 1
-
-    def health(self) -> FcHealth:
-        now = time.time_ns()
-        with self.lock:
-            rate = sum(1 for s in self._stamps if now - s < RATE_WINDOW_S * 1e9) / RATE_WINDOW_S
-            age = (now - self.last_ns) / 1e9 if self.last_ns else float("inf")
-            hb_age = (now - self.heartbeat_ns) / 1e9 if self.heartbeat_ns else float("inf")
-            if self.stopped:
-                state = "stopped"
-            elif not self.last_ns:
-                state = "waiting"
-            else:
-                state = "ok" if age <= STALE_AFTER_S else "no_data"
-            return FcHealth(state, rate, dict(self.errors), age, hb_age)
+def _drop(_msg: msgs.Imu) -> None:
+    """The IMU sink when nobody wants the samples."""
 
 
-class SimFlightController(Worker):
-    """The simulator's RO (``FcSample``) released when the wall clock reaches each stamp."""
-
-    def __init__(self, simulator: HangarSimulator, sink: OdometrySink, duration_s: float) -> None:
-        self._simulator, self._duration_s = simulator, duration_s
-        self._monitor = _Monitor(sink)
-        self._init_worker("fc-sim")
-
-    def _after_stop(self) -> None:
-        self._monitor.stopped = True
-
-    def health(self) -> FcHealth:
-        return self._monitor.health()
-
-    def _run(self) -> None:
-        for event in self._simulator.events(self._duration_s, include_scans=False):
-            if not isinstance(event, FcSample):
-                continue
-            delay_s = (event.stamp_ns - time.time_ns()) / 1e9
-            if self._stop.wait(max(delay_s, 0.0)):
-                return
-            self._monitor.emit(
-                conversions.odometry_msg(event.stamp_ns, event.T_odom_base_ro,
-                                         event.linear_velocity_base, event.angular_velocity_base)
-            )  # fmt: skip
-
-
-class FcClock:
-    """Maps FC timestamps (ns, any epoch) to host epoch ns by the minimum observed delay."""
-
-    def __init__(self) -> None:
-        self._offset_ns: int | None = None
-
-    def host_ns(self, fc_ns: int, received_ns: int) -> int:
-        delay = received_ns - fc_ns
-        offset = self._offset_ns
-        if offset is None or abs(delay - offset) > CLOCK_RESET_NS:
-            offset = delay
-        else:
-            offset = min(delay, offset + CLOCK_DRIFT_NS_PER_MESSAGE)
-        self._offset_ns = offset
-        return fc_ns + offset
+def _parser() -> mavlink.MAVLink:
+    mav = mavlink.MAVLink(None)
+    mav.robust_parsing = True  # bad bytes become BAD_DATA messages, never exceptions
+    return mav
 
 
 class MavlinkFlightController(Worker):
-    """Reads MAVLink from UDP (listening) or TCP (connecting) on one thread."""
+    """Reads MAVLink from UDP (listening) or TCP (connecting) on one thread; asks for the IMU."""
 
-    def __init__(self, transport: str, host: str, port: int, sink: OdometrySink) -> None:
+    def __init__(
+        self,
+        transport: str,
+        host: str,
+        port: int,
+        odometry_sink: OdometrySink,
+        imu_sink: ImuSink | None = None,
+        *,
+        imu_noise: ImuNoise | None = None,
+    ) -> None:
         self.transport, self.address = transport, (host, port)
-        self._monitor = _Monitor(sink)
-        self._clock = FcClock()
-        self._mav = mavlink.MAVLink(None)
-        self._mav.robust_parsing = True
+        self._odometry_sink = odometry_sink
+        self._imu_sink = imu_sink if imu_sink is not None else _drop
+        self._imu_noise = imu_noise if imu_noise is not None else ImuNoise()
+        self._monitor = FcMonitor()
+        self._clocks = FcClocks()
+        self._parser = _parser()
+        self._sender = mavlink.MAVLink(None, 0, COMPONENT_ID)
+        self._fc: tuple[int, int] | None = None
+        self._peer: Any = None
+        self._requests = MessageIntervalRequests(REQUESTED, IMU_INTERVAL_US)
+        self._logged_answers: dict[str, int | None] = {}
         self._attitude: Any = None
-        self._odometry_ns = 0
+        self._R_ned_frd: frames.FloatArray | None = None
+        self._attitude_ns = self._odometry_ns = self._highres_ns = 0
+        self._imu_instance: int | None = None
         self._init_worker("fc-mavlink")
         self._sock: socket.socket | None = None
         if transport == "udp":  # bind now, so datagrams sent right after start() are kept
-            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self._sock.bind(self.address)
-            self._sock.settimeout(RECV_TIMEOUT_S)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.bind(self.address)
+            except OSError:
+                sock.close()
+                raise
+            sock.settimeout(RECV_TIMEOUT_S)
+            self._sock = sock
 
     def _after_stop(self) -> None:
         if self._sock is not None:
@@ -194,11 +180,13 @@ class MavlinkFlightController(Worker):
             try:
                 if self._sock is None:
                     self._sock = socket.create_connection(self.address, timeout=RECV_TIMEOUT_S)
-                    self._mav = mavlink.MAVLink(None)
-                    self._mav.robust_parsing = True
+                    self._parser = _parser()
+                    self._requests.reset()
                     backoff = BACKOFF_MIN_S
                 self._receive(self._sock)
             except OSError as exc:
+                if self._stop.is_set():
+                    return
                 logger.warning("flight controller %s:%s:%d: %s", self.transport, *self.address, exc)
                 self._monitor.count("disconnect")
                 if self.transport == "tcp" and self._sock is not None:
@@ -208,69 +196,214 @@ class MavlinkFlightController(Worker):
                 backoff = min(2.0 * backoff, BACKOFF_MAX_S)
 
     def _receive(self, sock: socket.socket) -> None:
+        udp = self.transport == "udp"
         while not self._stop.is_set():
-            try:
-                data = sock.recv(RECV_BYTES)
-            except TimeoutError:
-                continue
-            if not data and self.transport == "tcp":
-                raise ConnectionResetError("flight controller closed the connection")
-            received_ns = time.time_ns()
-            for message in self._mav.parse_buffer(data) or []:
-                self._handle(message, received_ns)
+            data: bytes | None = None
+            address: Any = None
+            with contextlib.suppress(TimeoutError):
+                data, address = sock.recvfrom(RECV_BYTES) if udp else (sock.recv(RECV_BYTES), None)
+            now = time.time_ns()
+            if data is not None:
+                if not data and not udp:
+                    raise ConnectionResetError("flight controller closed the connection")
+                self._datagram(data, address, now)
+            self._send_due_request(sock, now)
 
-    def _handle(self, m: Any, received_ns: int) -> None:
-        kind = m.get_type()
-        if kind == "BAD_DATA":
+    def _datagram(self, data: bytes, address: Any, now: int) -> None:
+        messages = self._parser.parse_buffer(data) or []
+        if self.transport == "udp" and self._parser.buf_len():
+            # A MAVLink frame never spans datagrams: a partial one left over is garbage, and
+            # must not swallow the start of the next datagram.
             self._monitor.count("bad_data")
-        elif kind == "HEARTBEAT":
-            with self._monitor.lock:
-                self._monitor.heartbeat_ns = received_ns
-        elif kind == "ODOMETRY":
-            if (m.frame_id, m.child_frame_id) != (
-                mavlink.MAV_FRAME_LOCAL_NED,
-                mavlink.MAV_FRAME_BODY_FRD,
-            ):
-                self._monitor.count("unsupported_frame")
-                return
-            self._odometry_ns = received_ns
-            T, v, w = frames.odometry_from_mavlink(
-                (m.x, m.y, m.z), m.q, (m.vx, m.vy, m.vz), (m.rollspeed, m.pitchspeed, m.yawspeed)
-            )
-            stamp = self._clock.host_ns(m.time_usec * NS_PER_US, received_ns)
-            self._monitor.emit(conversions.odometry_msg(stamp, T, v, w))
+            self._parser = _parser()
+        for message in messages:
+            kind = message.get_type()
+            if kind == "BAD_DATA":
+                self._monitor.count("bad_data")
+                continue
+            if kind == "HEARTBEAT" and self._heartbeat(message, now):
+                self._peer = address  # where the FC speaks from is where it listens
+                continue
+            if self._fc is not None and message.get_srcSystem() != self._fc[0]:
+                continue  # another vehicle or a ground station on the same link
+            try:
+                self._handle(message, now)
+            except (ValueError, ArithmeticError):
+                logger.debug("bad %s from the flight controller", message.get_type(), exc_info=True)
+                self._monitor.count("bad_value")
+
+    def _handle(self, m: Any, now: int) -> None:
+        kind = m.get_type()
+        if kind == "HIGHRES_IMU":
+            if self._imu_instance is None:
+                self._imu_instance = m.id
+            if m.id == self._imu_instance:
+                self._highres_ns = now
+                self._publish_imu(reading_from_highres(m), now)
+        elif kind == "SCALED_IMU":
+            if now - self._highres_ns >= HIGHRES_PREFERRED_FOR_S * NS_PER_S:
+                self._publish_imu(reading_from_scaled(m), now)
         elif kind == "ATTITUDE":
-            self._attitude = m
-        elif kind == "LOCAL_POSITION_NED" and self._attitude is not None:
-            if received_ns - self._odometry_ns < ODOMETRY_PREFERRED_FOR_S * 1e9:
-                return
-            a = self._attitude
-            R_ned_frd = frames.R_ned_frd_from_euler(a.roll, a.pitch, a.yaw)
-            v_frd = R_ned_frd.T @ np.array([m.vx, m.vy, m.vz])
-            T_odom_base = np.eye(4)
-            T_odom_base[:3, :3] = frames.R_enu_flu_from_ned_frd(R_ned_frd)
-            T_odom_base[:3, 3] = frames.ned_to_enu((m.x, m.y, m.z))
-            w_flu = frames.frd_to_flu((a.rollspeed, a.pitchspeed, a.yawspeed))
-            stamp = self._clock.host_ns(m.time_boot_ms * NS_PER_MS, received_ns)
-            self._monitor.emit(
-                conversions.odometry_msg(stamp, T_odom_base, frames.frd_to_flu(v_frd), w_flu)
-            )
+            self._on_attitude(m, now)
+        elif kind == "COMMAND_ACK":
+            self._on_ack(m, now)
+        elif kind == "ODOMETRY":
+            self._on_odometry(m, now)
+        elif kind == "LOCAL_POSITION_NED":
+            self._on_local_position(m, now)
+
+    def _heartbeat(self, m: Any, now: int) -> bool:
+        """Whether this HEARTBEAT is the flight controller's (the first autopilot heard)."""
+        if m.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+            return False  # a ground station, a camera, another companion: not the FC
+        source = (m.get_srcSystem(), m.get_srcComponent())
+        if self._fc is None:
+            self._fc = source
+            self._sender.srcSystem = source[0]
+            logger.info("flight controller heard: system %d, component %d", *source)
+        if source != self._fc:
+            return False
+        self._monitor.heartbeat(now)
+        return True
+
+    def _on_attitude(self, m: Any, now: int) -> None:
+        angles = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+        if not np.all(np.isfinite(angles)):
+            raise ValueError("ATTITUDE with non-finite values")
+        self._attitude, self._attitude_ns = m, now
+        self._R_ned_frd = frames.R_ned_frd_from_euler(m.roll, m.pitch, m.yaw)
+
+    def _publish_imu(self, reading: ImuReading | None, now: int) -> None:
+        if reading is None:
+            raise ValueError("IMU sample with non-finite values")
+        fresh = now - self._attitude_ns <= ATTITUDE_STALE_AFTER_S * NS_PER_S
+        R_ned_frd = self._R_ned_frd if fresh else None
+        stamp = self._clocks.host_ns(reading.fc_ns, now)
+        msg = imu_message(stamp, reading, R_ned_frd, self._imu_noise)
+        self._monitor.imu(now, reading.source)
+        try:
+            self._imu_sink(msg)
+        except Exception:
+            logger.exception("IMU sink failed")
+
+    def _emit_odometry(self, msg: msgs.Odometry, now: int) -> None:
+        self._monitor.odometry(now)
+        try:
+            self._odometry_sink(msg)
+        except Exception:
+            logger.exception("odometry sink failed")
+
+    def _on_odometry(self, m: Any, now: int) -> None:
+        if (m.frame_id, m.child_frame_id) != (
+            mavlink.MAV_FRAME_LOCAL_NED,
+            mavlink.MAV_FRAME_BODY_FRD,
+        ):
+            self._monitor.count("unsupported_frame")
+            return
+        values = (m.x, m.y, m.z, *m.q, m.vx, m.vy, m.vz, m.rollspeed, m.pitchspeed, m.yawspeed)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("ODOMETRY with non-finite values")
+        self._odometry_ns = now
+        T, v, w = frames.odometry_from_mavlink(
+            (m.x, m.y, m.z), m.q, (m.vx, m.vy, m.vz), (m.rollspeed, m.pitchspeed, m.yawspeed)
+        )
+        stamp = self._clocks.host_ns(m.time_usec * NS_PER_US, now)
+        self._emit_odometry(conversions.odometry_msg(stamp, T, v, w), now)
+
+    def _on_local_position(self, m: Any, now: int) -> None:
+        a, R_ned_frd = self._attitude, self._R_ned_frd
+        if a is None or R_ned_frd is None:
+            return
+        if now - self._odometry_ns < ODOMETRY_PREFERRED_FOR_S * NS_PER_S:
+            return
+        values = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("LOCAL_POSITION_NED with non-finite values")
+        v_frd = R_ned_frd.T @ np.array([m.vx, m.vy, m.vz])
+        T_odom_base = np.eye(4)
+        T_odom_base[:3, :3] = frames.R_enu_flu_from_ned_frd(R_ned_frd)
+        T_odom_base[:3, 3] = frames.ned_to_enu((m.x, m.y, m.z))
+        w_flu = frames.frd_to_flu((a.rollspeed, a.pitchspeed, a.yawspeed))
+        stamp = self._clocks.host_ns(m.time_boot_ms * NS_PER_MS, now)
+        msg = conversions.odometry_msg(stamp, T_odom_base, frames.frd_to_flu(v_frd), w_flu)
+        self._emit_odometry(msg, now)
+
+    # --- asking for the IMU -----------------------------------------------------------------
+
+    def _on_ack(self, m: Any, now: int) -> None:
+        if m.command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return
+        if m.target_system not in (0, self._sender.srcSystem):
+            return  # an answer to another component on the link
+        if m.target_component not in (0, COMPONENT_ID):
+            return
+        message_id = self._requests.on_ack(m.result, now)
+        if message_id is None:
+            return
+        if refused(m.result) and message_id == IMU_MESSAGE_IDS[HIGHRES_IMU]:
+            self._requests.add(IMU_MESSAGE_IDS[SCALED_IMU])
+        self._publish_requests()
+
+    def _publish_requests(self) -> None:
+        """Log what changed in the FC's answers and hand them to the health."""
+        if not self._requests.changed:
+            return
+        self._requests.changed = False
+        answers = {message_name(i): r for i, r in self._requests.results.items()}
+        for name, result in answers.items():
+            if self._logged_answers.get(name, -1) == result:
+                continue
+            self._logged_answers[name] = result
+            level = logging.WARNING if refused(result) or result is None else logging.INFO
+            logger.log(level, "flight controller: %s at %.0f Hz: %s", name,
+                       1e6 / self._requests.interval_us, result_name(result))  # fmt: skip
+        imu_answers = [r for n, r in answers.items() if n in IMU_MESSAGE_IDS]
+        imu_refused = bool(imu_answers) and all(refused(r) for r in imu_answers)
+        self._monitor.requests({n: result_name(r) for n, r in answers.items()}, imu_refused)
+
+    def _send_due_request(self, sock: socket.socket, now: int) -> None:
+        if self._fc is None or (self.transport == "udp" and self._peer is None):
+            return
+        command = self._requests.next_command(now, self._monitor.imu_flowing(now))
+        self._publish_requests()
+        if command is None:
+            return
+        message_id, confirmation = command
+        packet = self._sender.command_long_encode(
+            *self._fc, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, confirmation,
+            message_id, self._requests.interval_us, 0, 0, 0, 0, 0,
+        ).pack(self._sender)  # fmt: skip
+        self._monitor.requested(now)
+        try:
+            if self.transport == "udp":
+                sock.sendto(packet, self._peer)
+            else:
+                sock.sendall(packet)
+        except OSError:
+            self._monitor.count("send_failed")
+            if self.transport == "tcp":
+                raise  # the connection is gone: reconnect
+            logger.debug("sending a request to the flight controller failed", exc_info=True)
 
 
 def open_flight_controller(
     spec: str,
-    sink: OdometrySink,
+    odometry_sink: OdometrySink,
+    imu_sink: ImuSink | None = None,
     *,
-    simulator: HangarSimulator | None = None,
-    duration_s: float = 1e9,
+    imu_noise: ImuNoise | None = None,
 ) -> FlightControllerSource:
-    """The ``--fc`` source: ``sim`` (needs ``simulator``), ``udp:HOST:PORT``, ``tcp:HOST:PORT``."""
-    if spec == "sim":
-        if simulator is None:
-            raise FlightControllerError("--fc sim needs the simulator")
-        return SimFlightController(simulator, sink, duration_s)
+    """The ``--fc`` source: ``udp:HOST:PORT`` (listen) or ``tcp:HOST:PORT`` (connect).
+
+    ``imu_noise``: the IMU's white noise for the ``Imu`` covariances (default: :class:`ImuNoise`).
+    """
     transport, _, rest = spec.partition(":")
     host, _, port = rest.rpartition(":")
     if transport not in ("udp", "tcp") or not host or not port.isdigit():
-        raise FlightControllerError(f"--fc {spec!r}: expected sim, udp:HOST:PORT or tcp:HOST:PORT")
-    return MavlinkFlightController(transport, host, int(port), sink)
+        raise FlightControllerError(f"--fc {spec!r}: expected udp:HOST:PORT or tcp:HOST:PORT")
+    try:
+        return MavlinkFlightController(
+            transport, host, int(port), odometry_sink, imu_sink, imu_noise=imu_noise
+        )
+    except OSError as exc:  # UDP: the address cannot be bound (in use, not ours)
+        raise FlightControllerError(f"--fc {spec!r}: cannot listen there: {exc}") from None

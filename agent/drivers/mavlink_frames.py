@@ -10,6 +10,10 @@ axes are symmetric involutions, so each map is its own inverse:
 
 MAVLink quaternions are (w, x, y, z) of R_ned_frd; ATTITUDE Euler angles are yaw-pitch-roll
 (intrinsic Z-Y-X) of the same rotation.
+
+IMU vectors (HIGHRES_IMU / SCALED_IMU gyro and accelerometer) are body-frame FRD; the
+accelerometer measures specific force (a level vehicle at rest reads (0, 0, −g) in FRD, i.e.
+(0, 0, +g) in FLU, as sensor_msgs/Imu expects), so it changes axes like any body vector.
 """
 
 from __future__ import annotations
@@ -51,6 +55,31 @@ def R_ned_frd_from_enu_flu(R_enu_flu: npt.ArrayLike) -> FloatArray:
 def R_ned_frd_from_euler(roll: float, pitch: float, yaw: float) -> FloatArray:
     """MAVLink ATTITUDE angles (rad) → R_ned_frd."""
     return np.asarray(Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix())
+
+
+def euler_from_R_ned_frd(R_ned_frd: npt.ArrayLike) -> tuple[float, float, float]:
+    """R_ned_frd → MAVLink ATTITUDE angles ``(roll, pitch, yaw)`` (rad)."""
+    R = np.asarray(R_ned_frd, dtype=np.float64)
+    yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX")
+    return float(roll), float(pitch), float(yaw)
+
+
+def imu_from_mavlink(
+    R_ned_frd: npt.ArrayLike, gyro_frd_rad_s: npt.ArrayLike, accel_frd_m_s2: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """FC attitude, gyro, specific force (NED/FRD) → ``(R_odom_base, w_base, a_base)`` (ENU/FLU)."""
+    return (
+        R_enu_flu_from_ned_frd(R_ned_frd),
+        frd_to_flu(gyro_frd_rad_s),
+        frd_to_flu(accel_frd_m_s2),
+    )
+
+
+def imu_to_mavlink(
+    R_odom_base: npt.ArrayLike, w_base_rad_s: npt.ArrayLike, a_base_m_s2: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """ENU/FLU attitude, gyro and specific force → ``(R_ned_frd, gyro_frd, accel_frd)``."""
+    return R_ned_frd_from_enu_flu(R_odom_base), flu_to_frd(w_base_rad_s), flu_to_frd(a_base_m_s2)
 
 
 def odometry_from_mavlink(

@@ -42,6 +42,8 @@ class FleetSpec:
     motor_link: str = DXL_LINK
     motor_protocol: int = 1
     fc_target: tuple[str, int] = DEFAULT_FC_TARGET
+    fc_imu_supported: bool = True
+    """False: an FC that streams no IMU (answers MAV_RESULT_UNSUPPORTED when asked)."""
 
 
 @contextlib.contextmanager
@@ -66,10 +68,19 @@ def running_emulators(spec: FleetSpec) -> Iterator[list[str]]:
             )
         if spec.fc:
             sim = HangarSimulator(scenario, spec.seed, start_ns=start_ns)
-            fc = MavlinkFcEmulator(simulator_fc_samples(sim, FOREVER_S), spec.fc_target)
+            fc = MavlinkFcEmulator(
+                simulator_fc_samples(sim, FOREVER_S),
+                spec.fc_target,
+                imu_supported=spec.fc_imu_supported,
+            )
             stack.enter_context(fc)
             host, port = spec.fc_target
-            lines.append(f"flight controller (MAVLink ODOMETRY): udp:{host}:{port}")
+            imu = (
+                "HIGHRES_IMU + ATTITUDE at the rate the driver asks"
+                if spec.fc_imu_supported
+                else "no IMU"
+            )
+            lines.append(f"flight controller (MAVLink ODOMETRY, {imu}): udp:{host}:{port}")
         yield lines
 
 

@@ -1,11 +1,9 @@
-"""NED/FRD ↔ ENU/FLU conversion, and the MAVLink source against the FC emulator over UDP."""
+"""NED/FRD ↔ ENU/FLU conversion, and the MAVLink odometry against the FC emulator over UDP."""
 
 from __future__ import annotations
 
 import socket
-import threading
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -23,7 +21,10 @@ from agent.sim.samples import FcSample
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
 from shared import conversions, msgs
+from tests.agent.drivers.fc_helpers import Recorder, free_udp_port, wait_for
 
+START_NS = 200_000_000
+"""The simulated flight starts this far ahead: the emulator is up before its first sample."""
 ROLL_RAD, PITCH_RAD, YAW_RAD = np.deg2rad(25.0), np.deg2rad(-10.0), np.deg2rad(120.0)
 
 
@@ -33,31 +34,6 @@ def banked_yawed_pose() -> np.ndarray:
     T[:3, :3] = Rotation.from_euler("ZYX", [YAW_RAD, PITCH_RAD, ROLL_RAD]).as_matrix()
     T[:3, 3] = (3.0, -4.0, 2.5)
     return T
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
-
-
-class Recorder:
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.messages: list[msgs.Odometry] = []
-
-    def __call__(self, msg: msgs.Odometry) -> None:
-        with self.lock:
-            self.messages.append(msg)
 
 
 def test_axes_map_as_rep103_says() -> None:
@@ -118,7 +94,7 @@ def _samples(start_ns: int, n: int) -> list[FcSample]:
 @pytest.mark.parametrize("odometry", [True, False], ids=["odometry", "local_position+attitude"])
 def test_pose_through_emulator_mavlink_driver_is_the_simulators(odometry: bool) -> None:
     port = free_udp_port()
-    recorder = Recorder()
+    recorder: Recorder[msgs.Odometry] = Recorder()
     source = open_flight_controller(f"udp:127.0.0.1:{port}", recorder).start()
     samples = _samples(time.time_ns() + 50_000_000, 50)
     emulator = MavlinkFcEmulator(
@@ -148,15 +124,19 @@ def test_pose_through_emulator_mavlink_driver_is_the_simulators(odometry: bool) 
 
 def test_simulator_ro_at_100_hz_and_faults_counted() -> None:
     port = free_udp_port()
-    recorder = Recorder()
+    recorder: Recorder[msgs.Odometry] = Recorder()
     source = open_flight_controller(f"udp:127.0.0.1:{port}", recorder).start()
-    simulator = HangarSimulator(SCENARIOS["orbit"], seed=1, start_ns=time.time_ns())
+    simulator = HangarSimulator(SCENARIOS["orbit"], seed=1, start_ns=time.time_ns() + START_NS)
     emulator = MavlinkFcEmulator(simulator_fc_samples(simulator, 60.0), ("127.0.0.1", port))
     with emulator:
-        time.sleep(1.2)
-        assert source.health().rate_hz == pytest.approx(100.0, abs=10.0)
+        assert wait_for(lambda: len(recorder.messages) >= 200, 5.0)
+        with recorder.lock:  # past the first 50, where the clock mapping finds its offset
+            stamps = [m.header.stamp.to_ns() for m in recorder.messages[50:]]
+        # RO at 100 Hz: 10 ms per message over the stamps received, in order.
+        assert np.all(np.diff(stamps) > 0)
+        assert (stamps[-1] - stamps[0]) / (len(stamps) - 1) == pytest.approx(1e7, rel=0.01)
         emulator.corrupt_fraction = 0.5
-        assert wait_for(lambda: source.health().errors["bad_data"] >= 10, 1.0)
+        assert wait_for(lambda: source.health().errors["bad_data"] >= 10, 2.0)
         emulator.corrupt_fraction = 0.0
         emulator.stalled = True
         assert wait_for(lambda: source.health().state == "no_data", 2.0)
@@ -166,14 +146,17 @@ def test_simulator_ro_at_100_hz_and_faults_counted() -> None:
     assert source.health().state == "stopped"
 
 
-def test_sim_source_and_bad_specs() -> None:
-    recorder = Recorder()
-    simulator = HangarSimulator(SCENARIOS["orbit"], seed=1, start_ns=time.time_ns())
-    source = open_flight_controller("sim", recorder, simulator=simulator).start()
-    assert wait_for(lambda: len(recorder.messages) >= 20, 2.0)
-    source.close()
-    for spec in ("serial:/dev/ttyACM0", "udp:14550", "udp:host:port"):
-        with pytest.raises(FlightControllerError):
-            open_flight_controller(spec, recorder)
-    with pytest.raises(FlightControllerError):
-        open_flight_controller("sim", recorder)
+@pytest.mark.parametrize(
+    "spec", ["sim", "serial:/dev/ttyACM0", "udp:14550", "udp:host:port", "tcp:127.0.0.1:"]
+)
+def test_bad_specs_are_one_line_errors(spec: str) -> None:
+    with pytest.raises(FlightControllerError, match="expected udp:HOST:PORT or tcp:HOST:PORT"):
+        open_flight_controller(spec, Recorder[msgs.Odometry]())
+
+
+def test_a_port_in_use_is_a_one_line_error() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        with pytest.raises(FlightControllerError, match="cannot listen"):
+            open_flight_controller(f"udp:127.0.0.1:{port}", Recorder[msgs.Odometry]())

@@ -109,25 +109,29 @@ def imu_msg(
     angular_velocity_base: npt.ArrayLike,
     linear_acceleration_base: npt.ArrayLike,
     *,
+    orientation_xyzw: npt.ArrayLike | None = None,
     orientation_covariance: npt.ArrayLike | None = None,
     angular_velocity_covariance: npt.ArrayLike | None = None,
     linear_acceleration_covariance: npt.ArrayLike | None = None,
 ) -> msgs.Imu:
     """``sensor_msgs/Imu`` in ``base_link``: gyro rad/s, specific force m/s² (FLU, REP-145).
 
-    ``R_odom_base`` is the fused orientation; ``None`` means there is none: identity quaternion
-    and ``orientation_covariance[0] = -1``, as sensor_msgs/Imu asks. Covariances are 3×3 (or
-    9 row-major) in the units squared; ``None`` leaves all zeros, "unknown" by that convention.
+    The fused orientation is ``R_odom_base`` (3×3) or, without a matrix → quaternion step,
+    ``orientation_xyzw``; with neither there is none: identity quaternion and
+    ``orientation_covariance[0] = -1``, as sensor_msgs/Imu asks. Covariances are 3×3 (or 9
+    row-major) in the units squared; ``None`` leaves all zeros, "unknown" by that convention.
     """
-    if R_odom_base is None:
-        q = np.array([0.0, 0.0, 0.0, 1.0])
-        orientation_cov = np.zeros(9)
-        orientation_cov[0] = -1.0
-    else:
+    orientation_cov = _covariance(orientation_covariance)
+    if orientation_xyzw is not None:
+        q = np.asarray(orientation_xyzw, dtype=np.float64)
+    elif R_odom_base is not None:
         T = np.eye(4)
         T[:3, :3] = R_odom_base
         _, q = se3.to_translation_quaternion(T)
-        orientation_cov = _covariance(orientation_covariance)
+    else:
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+        orientation_cov[:] = 0.0
+        orientation_cov[0] = -1.0
     return msgs.Imu(
         header=header(stamp_ns, FRAME_BASE),
         orientation=msgs.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),

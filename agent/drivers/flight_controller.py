@@ -151,7 +151,7 @@ class MavlinkFlightController(Worker):
         self._requests = MessageIntervalRequests(REQUESTED, IMU_INTERVAL_US)
         self._logged_answers: dict[str, int | None] = {}
         self._attitude: Any = None
-        self._R_ned_frd: frames.FloatArray | None = None
+        self._q_enu_flu: tuple[float, ...] | None = None
         self._attitude_ns = self._odometry_ns = self._highres_ns = 0
         self._imu_instance: int | None = None
         self._init_worker("fc-mavlink")
@@ -271,15 +271,15 @@ class MavlinkFlightController(Worker):
         if not np.all(np.isfinite(angles)):
             raise ValueError("ATTITUDE with non-finite values")
         self._attitude, self._attitude_ns = m, now
-        self._R_ned_frd = frames.R_ned_frd_from_euler(m.roll, m.pitch, m.yaw)
+        self._q_enu_flu = frames.q_enu_flu_from_euler(m.roll, m.pitch, m.yaw)
 
     def _publish_imu(self, reading: ImuReading | None, now: int) -> None:
         if reading is None:
             raise ValueError("IMU sample with non-finite values")
         fresh = now - self._attitude_ns <= ATTITUDE_STALE_AFTER_S * NS_PER_S
-        R_ned_frd = self._R_ned_frd if fresh else None
+        q_enu_flu = self._q_enu_flu if fresh else None
         stamp = self._clocks.host_ns(reading.fc_ns, now)
-        msg = imu_message(stamp, reading, R_ned_frd, self._imu_noise)
+        msg = imu_message(stamp, reading, q_enu_flu, self._imu_noise)
         self._monitor.imu(now, reading.source)
         try:
             self._imu_sink(msg)
@@ -311,11 +311,10 @@ class MavlinkFlightController(Worker):
         self._emit_odometry(conversions.odometry_msg(stamp, T, v, w), now)
 
     def _on_local_position(self, m: Any, now: int) -> None:
-        a, R_ned_frd = self._attitude, self._R_ned_frd
-        if a is None or R_ned_frd is None:
+        a = self._attitude
+        if a is None or now - self._odometry_ns < ODOMETRY_PREFERRED_FOR_S * NS_PER_S:
             return
-        if now - self._odometry_ns < ODOMETRY_PREFERRED_FOR_S * NS_PER_S:
-            return
+        R_ned_frd = frames.R_ned_frd_from_euler(a.roll, a.pitch, a.yaw)
         values = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
         if not np.all(np.isfinite(values)):
             raise ValueError("LOCAL_POSITION_NED with non-finite values")

@@ -18,6 +18,8 @@ accelerometer measures specific force (a level vehicle at rest reads (0, 0, −g
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
@@ -62,6 +64,25 @@ def euler_from_R_ned_frd(R_ned_frd: npt.ArrayLike) -> tuple[float, float, float]
     R = np.asarray(R_ned_frd, dtype=np.float64)
     yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX")
     return float(roll), float(pitch), float(yaw)
+
+
+def q_enu_flu_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """MAVLink ATTITUDE angles (rad) → quaternion ``(x, y, z, w)`` of R_enu_flu, ``w >= 0``.
+
+    Closed form (no matrices, as it runs per ATTITUDE at 100 Hz): q_ned_frd = q_z(yaw) ·
+    q_y(pitch) · q_x(roll), then q_enu_flu = q_enu_ned · q_ned_frd · q_frd_flu with the two
+    axis changes' half-turns q_enu_ned = (√½, √½, 0; 0) and q_frd_flu = (1, 0, 0; 0).
+    """
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    q = (x + y, x - y, w - z, w + z)
+    k = math.sqrt(0.5) if q[3] >= 0 else -math.sqrt(0.5)
+    return tuple(k * c for c in q)
 
 
 def imu_from_mavlink(

@@ -3,7 +3,8 @@
 HIGHRES_IMU carries gyro (rad/s) and specific force (m/s²) as floats with ``time_usec``;
 SCALED_IMU carries them as int16 mrad/s and mG with ``time_boot_ms``. Both are body FRD and
 become ``sensor_msgs/Imu`` in ``base_link`` (FLU) with the orientation of the latest ATTITUDE
-(R_ned_frd → R_enu_flu), via :mod:`agent.drivers.mavlink_frames`. Pure functions, no I/O.
+(R_ned_frd → R_enu_flu, as a quaternion), via :mod:`agent.drivers.mavlink_frames`. Pure
+functions, no I/O.
 
 Covariances follow REP-145: the gyro's and accelerometer's from the sensor's noise density over
 the FC's output band (:class:`ImuNoise`); the orientation's all zeros ("unknown"), since ATTITUDE
@@ -12,6 +13,7 @@ carries no uncertainty; and ``orientation_covariance[0] = -1`` when no recent AT
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -59,10 +61,12 @@ class ImuNoise:
     accel_noise_density_m_s2_sqrt_hz: float = 150e-6 * STANDARD_GRAVITY_M_S2
     bandwidth_hz: float = IMU_RATE_HZ / 2.0
 
+    @functools.cached_property
     def gyro_covariance(self) -> FloatArray:
         """(3, 3) (rad/s)²."""
         return np.eye(3) * self.gyro_noise_density_rad_s_sqrt_hz**2 * self.bandwidth_hz
 
+    @functools.cached_property
     def accel_covariance(self) -> FloatArray:
         """(3, 3) (m/s²)²."""
         return np.eye(3) * self.accel_noise_density_m_s2_sqrt_hz**2 * self.bandwidth_hz
@@ -100,20 +104,22 @@ def reading_from_scaled(m: Any) -> ImuReading:
 
 
 def imu_message(
-    stamp_ns: int, reading: ImuReading, R_ned_frd: FloatArray | None, noise: ImuNoise
+    stamp_ns: int,
+    reading: ImuReading,
+    q_enu_flu_xyzw: tuple[float, ...] | None,
+    noise: ImuNoise,
 ) -> msgs.Imu:
     """``sensor_msgs/Imu`` in ``base_link`` (FLU) at host time ``stamp_ns``.
 
-    ``R_ned_frd`` is the FC's attitude (from ATTITUDE); ``None``: no orientation estimate.
+    ``q_enu_flu_xyzw`` is the FC's attitude (from ATTITUDE, in ENU/FLU); ``None``: no
+    orientation estimate. The covariances are isotropic, so FRD and FLU share them.
     """
-    w_flu = frames.frd_to_flu(reading.gyro_frd_rad_s)
-    a_flu = frames.frd_to_flu(reading.accel_frd_m_s2)
-    R_odom_base = None if R_ned_frd is None else frames.R_enu_flu_from_ned_frd(R_ned_frd)
     return conversions.imu_msg(
         stamp_ns,
-        R_odom_base,
-        w_flu,
-        a_flu,
-        angular_velocity_covariance=noise.gyro_covariance(),
-        linear_acceleration_covariance=noise.accel_covariance(),
+        None,
+        frames.frd_to_flu(reading.gyro_frd_rad_s),
+        frames.frd_to_flu(reading.accel_frd_m_s2),
+        orientation_xyzw=q_enu_flu_xyzw,
+        angular_velocity_covariance=noise.gyro_covariance,
+        linear_acceleration_covariance=noise.accel_covariance,
     )

@@ -289,6 +289,10 @@ def test_imu_frd_ned_round_trip_is_identity(
     assume(abs(pitch) < math.radians(89.0))
     via_euler = frames.R_enu_flu_from_ned_frd(frames.R_ned_frd_from_euler(roll, pitch, yaw))
     np.testing.assert_allclose(via_euler, R, atol=1e-9)
+    # And the closed-form quaternion the driver publishes is the same rotation, w >= 0.
+    q = np.array(frames.q_enu_flu_from_euler(roll, pitch, yaw))
+    assert q[3] >= 0.0 and np.linalg.norm(q) == pytest.approx(1.0)
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-9)
 
 
 @settings(max_examples=50, deadline=None)
@@ -315,8 +319,10 @@ def test_imu_through_mavlink_messages_is_the_sample(
         m.pack(mavlink.MAVLink(None, 1, 1)) for m in encoded
     )) or []}  # fmt: skip
     attitude = decoded["ATTITUDE"]
-    R_ned_frd = frames.R_ned_frd_from_euler(attitude.roll, attitude.pitch, attitude.yaw)
-    msg = imu_message(stamp_ns, reading_from_highres(decoded["HIGHRES_IMU"]), R_ned_frd, ImuNoise())
+    q_enu_flu = frames.q_enu_flu_from_euler(attitude.roll, attitude.pitch, attitude.yaw)
+    reading = reading_from_highres(decoded["HIGHRES_IMU"])
+    assert reading is not None
+    msg = imu_message(stamp_ns, reading, q_enu_flu, ImuNoise())
     np.testing.assert_allclose(_vector(msg.angular_velocity), w, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(_vector(msg.linear_acceleration), a, rtol=1e-6, atol=1e-6)
     error = Rotation.from_matrix(_rotation(msg.orientation).T @ R).magnitude()

@@ -191,7 +191,8 @@ class MavlinkFcEmulator(Worker):
         return out
 
     def encode_imu(self, sample: ImuSample) -> list[mavlink.MAVLink_message]:
-        """The IMU messages of one IMU sample that the streams asked for are due to carry."""
+        """The messages one IMU sample is due for: ATTITUDE, HIGHRES_IMU, SCALED_IMU, each if
+        asked for and its interval has passed since it was last sent."""
         R_ned_frd, gyro_frd, accel_frd = frames.imu_to_mavlink(
             sample.R_odom_base, sample.angular_velocity_base, sample.linear_acceleration_base
         )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import queue
 import time
 from collections.abc import Iterator, Mapping
@@ -15,6 +16,7 @@ from collections.abc import Iterator, Mapping
 from agent.drivers.dynamixel import DynamixelDriver
 from agent.drivers.flight_controller import open_flight_controller
 from agent.drivers.hokuyo.driver import HokuyoDriver
+from agent.drivers.mavlink_imu import ImuNoise
 from agent.profile import DroneProfile, T_base_laser_mount
 from shared import conversions as conv
 from shared import msgs
@@ -60,10 +62,12 @@ class DriverSource:
             dxl_id=servo.id,
             baudrate=servo.baud,
         )
+        gyro_density = math.radians(profile.sensors.gyro.noise_density_deg_s_sqrt_hz)
         self.fc = open_flight_controller(
             fc or devices.fc.endpoint,
             lambda m: self._put(TOPIC_FC_ODOMETRY, m),
             imu_sink=lambda m: self._put(TOPIC_IMU, m),
+            imu_noise=ImuNoise(gyro_noise_density_rad_s_sqrt_hz=gyro_density),
         )
         self._closed = False
 

@@ -19,6 +19,7 @@ from agent.emulators.fleet import FleetSpec, running_emulators
 from agent.emulators.hokuyo import HokuyoEmulator
 from agent.live.agent import LiveAgent
 from agent.live.driver_source import DriverSource
+from agent.profile import DroneProfile
 from agent.rawlog import RawLogReader
 from agent.sim.runner import scenario_by_name
 from agent.sim.simulator import HangarSimulator
@@ -82,7 +83,10 @@ def test_every_fault_in_one_flight_keeps_recording_around_it(tmp_path: Path) -> 
         DynamixelEmulator(motor_link, servo=servo_sim.servo, start_ns=start_ns) as servo,
     ):
         source = DriverSource(
-            laser.link_path, motor_link, f"udp:127.0.0.1:{port}", zero_angle_rad=0.0375
+            DroneProfile(drone_id="d8"),
+            lidar=laser.link_path,
+            motor=motor_link,
+            fc=f"udp:127.0.0.1:{port}",
         )
         agent = LiveAgent("d8", source, ["tcp/127.0.0.1:1"], tmp_path / "rec")  # no router
         runner = threading.Thread(target=agent.run)

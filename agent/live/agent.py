@@ -38,6 +38,10 @@ from shared.topics import TOPIC_FC_ODOMETRY
 logger = logging.getLogger(__name__)
 
 STATUS_PERIOD_S = 1.0
+STATUS_CHECKS_PER_PERIOD = 4
+"""The health policy runs 4× a second and a status goes out at once when a light's level
+changed (else once a second): a fault reaches the page within its sensor's stale age + 0.25 s
++ the link, well inside the 2 s the operator is promised, at ~1 Hz of status traffic."""
 STATUS_JOIN_TIMEOUT_S = 5.0
 """A status tick stuck in a publish must not hold the shutdown forever."""
 BYTES_PER_MB = 1 << 20
@@ -184,9 +188,16 @@ class LiveAgent:
         )
 
     def _status_loop(self) -> None:
-        while not self._stop.wait(STATUS_PERIOD_S):
+        sent_levels: list[int] = []
+        checks = 0
+        while not self._stop.wait(STATUS_PERIOD_S / STATUS_CHECKS_PER_PERIOD):
+            checks += 1
             try:
-                self.publisher.publish_status(self.status())
+                status = self.status()
+                levels = [s.level for s in status.status]
+                if levels != sent_levels or checks % STATUS_CHECKS_PER_PERIOD == 0:
+                    self.publisher.publish_status(status)
+                    sent_levels = levels
             except Exception:
                 logger.exception("status failed")
 

@@ -52,9 +52,10 @@ SERVO_SPEED_ERROR_PCT = 50.0
 odometry's sweeps are cut at: ERROR."""
 SERVO_STOPPED_FRACTION = 0.01
 """Below 1 % of π rad/s the shaft is standing (torque off: a hardware error, a power loss)."""
-CORRUPT_WARN_FRACTION = 0.01
-"""Replies lost to bad checksums, as a fraction of all replies: a sound USB or TTL link loses
-none, so a sustained 1 % is a failing cable, connector or interference: WARN."""
+CORRUPT_WARN_FRACTION = 0.05
+"""Replies lost to bad checksums over the last second, as a fraction of all replies: a sound
+USB or TTL link loses none, and one in twenty (two laser scans in a second) is more than a single
+glitch: a failing cable, connector or interference: WARN."""
 CORRUPT_ERROR_FRACTION = 0.2
 """A fifth of the laser's scans lost: at 40 Hz and π rad/s each scan is 4.5° of the spin, so a
 sweep's coverage then has holes of 9° and more where the registration has nothing: ERROR."""
@@ -193,35 +194,36 @@ def corrupt_fraction(corrupt_per_s: float, good_per_s: float) -> float:
     return corrupt_per_s / total if total > 0.0 else 0.0
 
 
-def _link_errors(what: str, corrupt_per_s: float, good_per_s: float) -> Health | None:
-    fraction = corrupt_fraction(corrupt_per_s, good_per_s)
+def _link_errors(what: str, fraction: float) -> Health | None:
     if fraction <= CORRUPT_WARN_FRACTION:
         return None
     level = ERROR if fraction > CORRUPT_ERROR_FRACTION else WARN
     return Health(level, f"{what} {100 * fraction:.0f} % — check its cable")
 
 
-def laser_health(arrivals: Arrivals, corrupt_per_s: float, state: str | None) -> Health:
-    """``corrupt_per_s``: scans failing their checksums per second (a checksum storm)."""
+def laser_health(arrivals: Arrivals, corrupt: float, state: str | None) -> Health:
+    """``corrupt``: the fraction of scans failing their checksums lately
+    (:func:`corrupt_fraction`; a checksum storm)."""
     if state == "stopped":
         return Health(STALE, "laser driver stopped")
     found = rate_health("laser", arrivals, NOMINAL_LASER_HZ)
-    storm = _link_errors("laser checksum errors on scans:", corrupt_per_s, arrivals.rate_hz)
+    storm = _link_errors("laser checksum errors on scans:", corrupt)
     if storm is not None:
         found = storm.worse(found)
     return _with_driver(found, "laser", LASER_STATES, state)
 
 
 def servo_health(
-    arrivals: Arrivals, speed: ServoSpeed | None, corrupt_per_s: float, state: str | None
+    arrivals: Arrivals, speed: ServoSpeed | None, corrupt: float, state: str | None
 ) -> Health:
-    """``speed``: the encoder's measured speed; ``corrupt_per_s``: failed replies per second."""
+    """``speed``: the encoder's measured speed; ``corrupt``: the fraction of replies failing
+    lately (:func:`corrupt_fraction`)."""
     if state == "stopped":
         return Health(STALE, "servo driver stopped")
     found = rate_health("encoder", arrivals, NOMINAL_ENCODER_HZ)
     if found.level == OK:
         found = _speed_health(speed)
-    errors = _link_errors("servo link errors on replies:", corrupt_per_s, arrivals.rate_hz)
+    errors = _link_errors("servo replies lost (timeouts, bad checksums):", corrupt)
     if errors is not None:
         found = errors.worse(found)
     if state == "speed_deviation" and speed is not None:  # the measured speed says how much

@@ -14,6 +14,9 @@ from shared.topics import TOPIC_JOINT_STATES
 
 RATE_WINDOW_S = 2.0
 """Rates are message counts over the last 2 s of wall clock (a stopped sensor reads 0 by 2 s)."""
+COUNT_WINDOW_S = 1.0
+"""Error counters are differenced over the last second: a checksum storm shows in the next
+status, and a single bad reply is one in ~40 (laser) or ~150 (servo), not a storm."""
 NOMINAL_SERVO_SPEED_RAD_S = math.pi
 TWO_PI = 2.0 * math.pi
 
@@ -35,7 +38,7 @@ class SensorMonitor:
         self._encoder: deque[tuple[int, float]] = deque()  # (stamp ns, unwrapped angle rad)
         self._last_raw_rad: float | None = None
         self._unwrapped_rad = 0.0
-        self._counts: dict[str, deque[tuple[int, int]]] = {}
+        self._counts: dict[str, deque[tuple[int, int]]] = {}  # name → (ns, total) notes
 
     def observe(self, topic: str, msg: msgs.Message, now_ns: int | None = None) -> None:
         now = time.time_ns() if now_ns is None else now_ns
@@ -74,6 +77,16 @@ class SensorMonitor:
             # Started less than a window ago: the rate over the time it has been running.
             return (len(arrivals) - 1) * NS_PER_S / running_ns if running_ns > 0 else 0.0
 
+    def recent_rate_hz(self, topic: str, now_ns: int | None = None) -> float:
+        """``topic``'s messages per second over the last :data:`COUNT_WINDOW_S` (the window
+        :meth:`count_rate` differences error counters over, to set them against)."""
+        now = time.time_ns() if now_ns is None else now_ns
+        since_ns = now - round(COUNT_WINDOW_S * NS_PER_S)
+        with self._lock:
+            arrivals = self._arrivals.get(topic, ())
+            recent = sum(1 for t in reversed(arrivals) if t > since_ns)
+        return recent / COUNT_WINDOW_S
+
     def age_s(self, topic: str, now_ns: int | None = None) -> float:
         """Seconds since the last ``topic`` message arrived (inf if none ever did)."""
         now = time.time_ns() if now_ns is None else now_ns
@@ -85,18 +98,20 @@ class SensorMonitor:
 
     def count_rate(self, name: str, total: int, now_ns: int | None = None) -> float:
         """Note the cumulative counter ``name`` (a driver's corrupt replies, say) at ``total``;
-        returns its increase per second over the last window (0 before a second note, or when
-        the counter went back, as a restarted driver's does)."""
+        returns its increase per second since the newest note at least :data:`COUNT_WINDOW_S`
+        old (the oldest before there is one), 0 on the first note or when the counter went
+        back, as a restarted driver's does."""
         now = time.time_ns() if now_ns is None else now_ns
+        window_ns = round(COUNT_WINDOW_S * NS_PER_S)
         with self._lock:
             notes = self._counts.setdefault(name, deque())
             notes.append((now, total))
-            while len(notes) > 1 and notes[1][0] <= now - self._window_ns:
-                notes.popleft()  # keep the last note older than the window: a full window
-            (t0, n0), (t1, n1) = notes[0], notes[-1]
-        if t1 <= t0 or n1 < n0:
+            while len(notes) > 2 and notes[1][0] <= now - window_ns:
+                notes.popleft()
+            t0, n0 = notes[0]
+        if now <= t0 or total < n0:
             return 0.0
-        return (n1 - n0) * NS_PER_S / (t1 - t0)
+        return (total - n0) * NS_PER_S / (now - t0)
 
     def servo_speed(self) -> ServoSpeed | None:
         """Mean speed over the window from encoder positions (None before two samples)."""

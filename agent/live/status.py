@@ -79,6 +79,13 @@ def _arrivals(monitor: SensorMonitor, topic: str, now_ns: int) -> policy.Arrival
     return policy.Arrivals(monitor.rate_hz(topic, now_ns), monitor.age_s(topic, now_ns))
 
 
+def _corrupt(monitor: SensorMonitor, name: str, total: int, topic: str, now_ns: int) -> float:
+    """The fraction of ``topic``'s replies lost to the error counter ``name`` lately."""
+    return policy.corrupt_fraction(
+        monitor.count_rate(name, total, now_ns), monitor.recent_rate_hz(topic, now_ns)
+    )
+
+
 def _entry(
     name: str, verdict: policy.Health, hw: str, state: str | None, **values: object
 ) -> msgs.DiagnosticStatus:
@@ -109,7 +116,7 @@ def build_status(
     laser = _entry(
         "laser",
         policy.laser_health(
-            laser_in, monitor.count_rate("laser_corrupt", laser_corrupt, stamp_ns),
+            laser_in, _corrupt(monitor, "laser_corrupt", laser_corrupt, TOPIC_SCAN, stamp_ns),
             states.get("laser"),
         ),
         drone_id, states.get("laser"), rate_hz=laser_in.rate_hz, age_s=laser_in.age_s,
@@ -121,7 +128,8 @@ def build_status(
     servo = _entry(
         "servo",
         policy.servo_health(
-            servo_in, speed, monitor.count_rate("servo_corrupt", servo_corrupt, stamp_ns),
+            servo_in, speed,
+            _corrupt(monitor, "servo_corrupt", servo_corrupt, TOPIC_JOINT_STATES, stamp_ns),
             states.get("servo"),
         ),
         drone_id, states.get("servo"), rate_hz=servo_in.rate_hz, age_s=servo_in.age_s,

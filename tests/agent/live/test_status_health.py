@@ -213,15 +213,17 @@ def test_a_checksum_storm_turns_the_laser_red_and_clears() -> None:
     laser = status["laser"]
     assert laser.level == ERROR and "checksum errors on scans: 50 %" in laser.message
     assert "cable" in laser.message
-    healthy = _fed_monitor(T0_NS + 9 * NS_PER_S)
-    for second in range(5, 10):  # the counter stops rising: green once the window has passed
-        status = _status(healthy, errors=corrupt, stamp_ns=T0_NS + second * NS_PER_S)
+    healthy = _fed_monitor(T0_NS + 5 * NS_PER_S)  # the counter stops rising: green again
+    status = _status(healthy, errors=corrupt, stamp_ns=T0_NS + 5 * NS_PER_S)
     assert status["laser"].level == OK
 
 
-def test_a_few_corrupt_scans_are_amber() -> None:
-    verdict = policy.laser_health(policy.Arrivals(39.0, 0.02), 1.0, "streaming")
-    assert verdict.level == WARN and "checksum" in verdict.message
+def test_a_few_corrupt_scans_are_amber_a_single_one_no_alarm() -> None:
+    lost = policy.corrupt_fraction(corrupt_per_s=3.0, good_per_s=37.0)
+    verdict = policy.laser_health(policy.Arrivals(37.0, 0.02), lost, "streaming")
+    assert verdict.level == WARN and "checksum errors on scans: 8 %" in verdict.message
+    single = policy.corrupt_fraction(corrupt_per_s=1.0, good_per_s=39.0)
+    assert policy.laser_health(policy.Arrivals(39.0, 0.02), single, "streaming").level == OK
 
 
 @pytest.mark.parametrize(

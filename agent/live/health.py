@@ -36,7 +36,7 @@ NOMINAL_ENCODER_HZ = 100.0
 """``/motor/joint_states``: at least 100 Hz (the raw-log contract); the MX-28 driver reads at
 150 Hz, the simulator at 100 Hz."""
 NOMINAL_FC_HZ = 100.0
-"""``/fc/odometry``: 100 Hz (the raw-log contract; PX4 and ArduPilot stream ODOMETRY at it)."""
+"""``/fc/odometry``: 100 Hz (the raw-log contract)."""
 NOMINAL_IMU_HZ = 100.0
 """``/imu/data``: 100 Hz (the raw-log contract; the heading blend's gyro)."""
 RATE_WARN_FRACTION = 0.9
@@ -59,6 +59,12 @@ glitch: a failing cable, connector or interference: WARN."""
 CORRUPT_ERROR_FRACTION = 0.2
 """A fifth of the laser's scans lost: at 40 Hz and π rad/s each scan is 4.5° of the spin, so a
 sweep's coverage then has holes of 9° and more where the registration has nothing: ERROR."""
+SERVO_LOST_WARN_FRACTION = 0.25
+"""The servo is polled (150 Hz, a 10 ms reply deadline) and its driver counts timeouts with bad
+checksums: a busy host misses deadlines (a fifth of them on a 2-core machine loaded by other
+jobs, the encoder stream still above 100 Hz), so only a quarter lost is the bus failing: WARN."""
+SERVO_LOST_ERROR_FRACTION = 0.5
+"""Half the servo's replies lost: its angle comes at under 75 Hz, in gaps: ERROR."""
 RESIDUAL_WARN_M = 0.05
 """A sweep's point-to-plane RMS residual above 5 cm is WARN: on the simulator's flights (range
 noise of the UTM-30LX's ±30 mm accuracy class) sound matches stay within 4 cm on every scenario
@@ -168,46 +174,50 @@ def _with_driver(
     found: Health, sensor: str, states: Mapping[str, Health | None], state: str | None
 ) -> Health:
     """The worse of the measured finding and the driver's (the driver's on a tie: it says why,
-    ``laser unplugged`` rather than ``no laser data``)."""
+    ``laser unplugged`` rather than ``no laser data``); a stopped driver's STALE alone (nothing
+    is measured any more)."""
     driver = driver_health(sensor, states, state) if state is not None else None
-    return driver.worse(found) if driver is not None else found
+    if driver is None:
+        return found
+    return driver if driver.level == STALE else driver.worse(found)
 
 
 # --- sensors ------------------------------------------------------------------------------
 
 
-def rate_health(
-    sensor: str, arrivals: Arrivals, nominal_hz: float, silent_level: int = ERROR
-) -> Health:
-    """Judged by its arrivals alone: silent (``silent_level``), slow (WARN) or its rate."""
+def rate_health(sensor: str, arrivals: Arrivals, nominal_hz: float) -> Health:
+    """Judged by its arrivals alone: silent (ERROR), slow (WARN) or its rate."""
     if arrivals.age_s > STALE_AFTER_S:
         since = "" if math.isinf(arrivals.age_s) else f" for {arrivals.age_s:.1f} s"
-        return Health(silent_level, f"no {sensor} data{since}")
+        return Health(ERROR, f"no {sensor} data{since}")
     if arrivals.rate_hz < RATE_WARN_FRACTION * nominal_hz:
         return Health(WARN, f"{sensor} slow: {arrivals.rate_hz:.1f} Hz of {nominal_hz:.0f}")
     return Health(OK, f"{arrivals.rate_hz:.1f} Hz")
 
 
 def corrupt_fraction(corrupt_per_s: float, good_per_s: float) -> float:
-    """Replies lost to bad checksums as a fraction of all replies (0 when nothing came)."""
+    """Replies lost (bad checksums; for the servo also timeouts) as a fraction of all replies,
+    from both per second over the same window (0 when nothing came)."""
     total = corrupt_per_s + good_per_s
     return corrupt_per_s / total if total > 0.0 else 0.0
 
 
-def _link_errors(what: str, fraction: float) -> Health | None:
-    if fraction <= CORRUPT_WARN_FRACTION:
+def _link_errors(
+    what: str, fraction: float, warn_fraction: float, error_fraction: float
+) -> Health | None:
+    if fraction <= warn_fraction:
         return None
-    level = ERROR if fraction > CORRUPT_ERROR_FRACTION else WARN
+    level = ERROR if fraction > error_fraction else WARN
     return Health(level, f"{what} {100 * fraction:.0f} % — check its cable")
 
 
 def laser_health(arrivals: Arrivals, corrupt: float, state: str | None) -> Health:
     """``corrupt``: the fraction of scans failing their checksums lately
     (:func:`corrupt_fraction`; a checksum storm)."""
-    if state == "stopped":
-        return Health(STALE, "laser driver stopped")
     found = rate_health("laser", arrivals, NOMINAL_LASER_HZ)
-    storm = _link_errors("laser checksum errors on scans:", corrupt)
+    storm = _link_errors(
+        "laser checksum errors on scans:", corrupt, CORRUPT_WARN_FRACTION, CORRUPT_ERROR_FRACTION
+    )
     if storm is not None:
         found = storm.worse(found)
     return _with_driver(found, "laser", LASER_STATES, state)
@@ -216,14 +226,15 @@ def laser_health(arrivals: Arrivals, corrupt: float, state: str | None) -> Healt
 def servo_health(
     arrivals: Arrivals, speed: ServoSpeed | None, corrupt: float, state: str | None
 ) -> Health:
-    """``speed``: the encoder's measured speed; ``corrupt``: the fraction of replies failing
-    lately (:func:`corrupt_fraction`)."""
-    if state == "stopped":
-        return Health(STALE, "servo driver stopped")
+    """``speed``: the encoder's measured speed; ``corrupt``: the fraction of replies lost lately
+    (:func:`corrupt_fraction`: timeouts and bad checksums)."""
     found = rate_health("encoder", arrivals, NOMINAL_ENCODER_HZ)
     if found.level == OK:
         found = _speed_health(speed)
-    errors = _link_errors("servo replies lost (timeouts, bad checksums):", corrupt)
+    errors = _link_errors(
+        "servo replies lost (timeouts, bad checksums):", corrupt,
+        SERVO_LOST_WARN_FRACTION, SERVO_LOST_ERROR_FRACTION,
+    )  # fmt: skip
     if errors is not None:
         found = errors.worse(found)
     if state == "speed_deviation" and speed is not None:  # the measured speed says how much
@@ -249,8 +260,6 @@ def _speed_health(speed: ServoSpeed | None) -> Health:
 
 
 def fc_health(arrivals: Arrivals, state: str | None) -> Health:
-    if state == "stopped":
-        return Health(STALE, "flight-controller driver stopped")
     found = rate_health("FC odometry", arrivals, NOMINAL_FC_HZ)
     if found.level == ERROR:
         found = Health(ERROR, f"{found.message}: the pose stops — check the FC link")
@@ -260,8 +269,6 @@ def fc_health(arrivals: Arrivals, state: str | None) -> Health:
 def imu_health(arrivals: Arrivals, state: str | None, blend: str | None) -> Health:
     """WARN at worst (the IMU is optional); without ``/imu/data`` the message says the heading
     blend is off. ``blend``: :func:`heading_blend_state`."""
-    if state == "stopped":
-        return Health(STALE, "IMU driver stopped")
     if arrivals.age_s > STALE_AFTER_S:
         found = Health(WARN, NO_IMU)
     elif arrivals.rate_hz < RATE_WARN_FRACTION * NOMINAL_IMU_HZ:

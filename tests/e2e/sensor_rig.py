@@ -43,8 +43,12 @@ logger = logging.getLogger(__name__)
 
 SCENARIO = "orbit"
 SEED = 4
-START_DELAY_S = 0.5
-"""Simulation time 0 this far after the emulators are built (they all get ready by then)."""
+LASER_LOOP_S = 60.0
+"""The laser's scans are simulated ahead for this long (~8 s of one core) and then repeat: a
+laser ray-cast live shares this process's GIL with the agent and the server and on a loaded
+machine falls behind by whole simulated chunks, which its driver rightly calls a stall. The
+module's faults are over within it; after it the laser repeats its flight (its light does not
+care; the odometry's would)."""
 FOREVER_S = 1e9
 AGENT_JOIN_S = 15.0
 
@@ -109,13 +113,14 @@ def emulators(devices: Path, fc_port: int) -> Iterator[
     tuple[HokuyoEmulator, DynamixelEmulator, MavlinkFcEmulator]
 ]:  # fmt: skip
     """The three emulators on one flight (as :func:`agent.emulators.fleet.running_emulators`
-    starts them, keeping hold of each to inject faults)."""
+    starts them, keeping hold of each to inject faults): simulation time 0 is the instant the
+    laser, its scans simulated, starts streaming."""
     scenario = scenario_by_name(SCENARIO)
-    start_ns = time.time_ns() + round(START_DELAY_S * 1e9)
     with contextlib.ExitStack() as stack:
         laser = stack.enter_context(
-            HokuyoEmulator(str(devices / "ttyURG"), scenario.name, SEED, start_ns=start_ns)
+            HokuyoEmulator(str(devices / "ttyURG"), scenario.name, SEED, loop_s=LASER_LOOP_S)
         )
+        start_ns = time.time_ns()
         servo_sim = HangarSimulator(scenario, SEED, start_ns=start_ns)
         servo = stack.enter_context(
             DynamixelEmulator(str(devices / "ttyDXL"), servo=servo_sim.servo, start_ns=start_ns)

@@ -158,10 +158,13 @@ def test_imu_silent(sensor_rig: SensorRig) -> None:
         return set_stalled
 
     _wait_green(rig, ("IMU",), RECOVER_S if rig.started else START_S)
-    assert rig.page.wait_for_function(
-        "el => el.textContent === 'heading blend active'", arg=blend.element_handle(),
-        timeout=RECOVER_S * 1000,
-    )  # fmt: skip
+    try:
+        rig.page.wait_for_function(
+            "el => el.textContent === 'heading blend active'", arg=blend.element_handle(),
+            timeout=RECOVER_S * 1000,
+        )  # fmt: skip
+    except Exception as exc:  # Playwright's TimeoutError
+        raise AssertionError(f"the page shows {blend.inner_text()!r}, {rig.shown('IMU')}") from exc
     seen_off: list[str] = []
 
     def inject() -> None:

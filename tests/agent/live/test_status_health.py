@@ -226,6 +226,16 @@ def test_a_few_corrupt_scans_are_amber_a_single_one_no_alarm() -> None:
     assert policy.laser_health(policy.Arrivals(39.0, 0.02), single, "streaming").level == OK
 
 
+@pytest.mark.parametrize(("lost_per_s", "level"), [(10.0, OK), (40.0, WARN), (100.0, ERROR)])
+def test_servo_replies_lost(lost_per_s: float, level: int) -> None:
+    speed = ServoSpeed(math.pi, 0.0)
+    lost = policy.corrupt_fraction(corrupt_per_s=lost_per_s, good_per_s=150.0 - lost_per_s)
+    verdict = policy.servo_health(policy.Arrivals(150.0 - lost_per_s, 0.01), speed, lost, "ok")
+    assert verdict.level == level, verdict
+    if level != OK:
+        assert verdict.message.startswith("servo replies lost"), verdict
+
+
 @pytest.mark.parametrize(
     ("speed_rad_s", "level", "words"),
     [

@@ -2,7 +2,8 @@
 
 Threads: the flight loop (this module's :meth:`LiveAgent.run`: reads the source, hands every
 message to the recorder, the monitor and the pipeline, publishes poses), one odometry worker
-(:mod:`agent.live.pipeline`), the recorder's writer, Zenoh's connector and a 1 Hz status timer.
+(:mod:`agent.live.pipeline`), the recorder's writer, Zenoh's connector and the status thread
+(the health policy 4× a second; a status out once a second and at once on a level change).
 """
 
 from __future__ import annotations

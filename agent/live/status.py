@@ -1,10 +1,11 @@
-"""``/tam/status``: one ``DiagnosticArray`` a second with what the operator's panel shows.
+"""``/tam/status``: a ``DiagnosticArray`` with what the operator's panel shows, once a second and
+at once when a light's level changes.
 
 Statuses (``name``) and their keys (``KeyValue.key``, values as decimal strings):
 
 - ``laser``: ``rate_hz``, ``age_s`` (since the last message), ``dropped``, ``corrupt``
 - ``servo``: ``rate_hz``, ``age_s``, ``speed_rad_s``, ``speed_deviation_pct`` (from π rad/s),
-  ``corrupt``
+  ``corrupt`` (replies lost: bad checksums and timeouts)
 - ``fc``: ``rate_hz``, ``age_s``
 - ``imu``: ``rate_hz``, ``age_s``
 - ``odometry``: ``sweeps``, ``correspondences``, ``residual_rms_m``, ``degenerate_directions``,

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from agent.profile import PROFILE_METADATA
 from agent.rawlog import RawLogError, RawLogReader
 from server.flights.catalog import Catalog
 from server.flights.errors import FlightBusy, FlightError, FlightNotFound
@@ -81,11 +82,14 @@ class FlightLibrary:
         return self.catalog.path_of(flight_id)
 
     def list_flights(self) -> list[FlightInfo]:
-        """Every flight, newest first (metadata left out: see :meth:`info`)."""
+        """Every flight, newest first (metadata left out but the profile's hash: see
+        :meth:`info`)."""
         infos = []
         for flight_id in self.catalog.flight_ids():
             try:
-                infos.append(self.info(flight_id).model_copy(update={"metadata": {}}))
+                info = self.info(flight_id)
+                profile = info.metadata.get(PROFILE_METADATA, {}).get("hash")
+                infos.append(info.model_copy(update={"metadata": {}, "profile_hash": profile}))
             except FlightError:
                 continue  # deleted meanwhile
         infos.sort(key=lambda i: (i.start if i.start is not None else -1.0, i.id), reverse=True)

@@ -42,6 +42,9 @@ class FlightInfo(BaseModel):
     error: str | None = None
     """Why a corrupt file cannot be read, or what a recovered one lost."""
     metadata: dict[str, dict[str, str]] = {}
+    profile_hash: str | None = None
+    """In the listing: the SHA-256 of the drone profile it was flown with (None: none recorded;
+    ``GET /api/flights/{id}/profile.yaml``)."""
     refine: str = "none"
     """Its reprocessing (:mod:`server.flights.reprocess`): ``none``, ``pulling``, ``processing``,
     ``done`` or ``error`` (details at ``GET /api/flights/{id}/reprocess``)."""

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from playwright.sync_api import Page, expect
 
+from agent.profile import parse_profile
 from server import inspection
 from tests.integration.processes import free_port as _free_port
 from tests.integration.processes import tam_command as _tam
@@ -48,6 +49,20 @@ def test_demo_photos_reach_the_gallery_and_the_zip(page: Page, tmp_path: Path) -
             page.locator("#gallery .gallery-zip").click()
         path = tmp_path / "inspection.zip"
         info.value.save_as(path)
+        # the drone profile it flies, from its card, and the one its flight recorded (fetched
+        # through the links' own addresses: the side panel reflows as statuses change)
+        profiles = {}
+        for name, link in (
+            ("drone", page.locator("#drones .drone[data-drone='d1'] .drone-profile")),
+            ("flight", page.locator("#flights tr.flight .flight-profile").first),
+        ):
+            expect(link).to_be_visible(timeout=30_000)
+            response = page.request.get(str(link.get_attribute("href")))
+            assert response.ok, response.text()
+            profiles[name] = parse_profile(response.text())
+        assert profiles["drone"] == profiles["flight"]
+        assert profiles["drone"].drone_id == "d1"
+        assert profiles["drone"].zero_angle.source == "simulator"
     finally:
         proc.send_signal(signal.SIGINT)
         try:

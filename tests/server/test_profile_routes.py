@@ -66,7 +66,7 @@ def test_the_live_profile_and_the_flights_profile_are_the_drones(
     def flight_profile() -> str | None:
         flights = client.get("/api/flights").json()
         mine = [f for f in flights if f["drone"] == DRONE]
-        if not mine:
+        if not mine or mine[0]["profile_hash"] != live["hash"]:
             return None
         r = client.get(f"/api/flights/{mine[0]['id']}/profile.yaml")
         return r.text if r.status_code == 200 else None

@@ -148,6 +148,9 @@ function drone(view, id) {
     const card = document.getElementById("drone-card").content.firstElementChild.cloneNode(true);
     card.dataset.drone = id;
     card.querySelector(".drone-id").textContent = id;
+    const profile = card.querySelector(".drone-profile");
+    profile.href = `/api/drones/${encodeURIComponent(id)}/profile.yaml`;
+    profile.setAttribute("download", `${id}.profile.yaml`);
     document.getElementById(view.containerId).appendChild(card);
     d = {
       online: false,
@@ -199,6 +202,7 @@ function renderCards(view, nowMs) {
     const c = d.card;
     c.classList.toggle("offline", !d.online);
     c.querySelector(".online-state").textContent = d.online ? "online" : "offline";
+    c.querySelector(".drone-profile").classList.toggle("hidden", !view.live || !d.online);
     c.querySelector(".online-light").className = `light online-light light-${d.online ? "green" : "red"}`;
     c.querySelector(".age").textContent =
       d.lastMsgMs === null ? "" : `${((nowMs - d.lastMsgMs) / 1000).toFixed(1)} s ago`;

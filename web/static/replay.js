@@ -71,6 +71,9 @@ function flightRow(body, id) {
     const link = tr.querySelector(".flight-download");
     link.href = `/api/flights/${encodeURIComponent(id)}/log.mcap`;
     link.setAttribute("download", `${id}.mcap`);
+    const profile = tr.querySelector(".flight-profile");
+    profile.href = `/api/flights/${encodeURIComponent(id)}/profile.yaml`;
+    profile.setAttribute("download", `${id}.profile.yaml`);
   }
   return tr;
 }
@@ -92,6 +95,10 @@ function renderFlights(flights) {
     setText(tr.querySelector(".flight-drone"), f.drone);
     setText(tr.querySelector(".flight-start"), fmtStart(f.start));
     setText(tr.querySelector(".flight-duration"), fmtDuration(f.duration));
+    const profile = tr.querySelector(".flight-profile");
+    profile.classList.toggle("hidden", !f.profile_hash);
+    profile.title = f.profile_hash
+      ? `the drone profile this flight was flown with (sha256 ${f.profile_hash.slice(0, 12)}…)` : "";
     const button = tr.querySelector(".flight-replay");
     button.disabled = f.state === "recording" || f.state === "corrupt";
     button.title = button.disabled ? `cannot replay a ${f.state} flight` : "replay this flight";

@@ -14,8 +14,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-import pytest
-
 from tests.e2e.sensor_rig import SensorRig, sensor_rig
 
 __all__ = ["sensor_rig"]  # the module's fixture
@@ -30,10 +28,6 @@ RECOVER_S = 20.0
 a stopped servo spins up again and its speed window refills."""
 OVERLOAD = 0x20
 """The MX-28's overload bit (hardware error, the same bit in protocol 1.0 and 2.0)."""
-
-
-def _has_imu(rig: SensorRig) -> bool:
-    return hasattr(rig.fc, "imu_stalled")
 
 
 NOMINAL = {"laser": "Hz", "servo": "rad/s", "FC": "Hz", "IMU": "Hz"}
@@ -148,8 +142,6 @@ def test_flight_controller_silent(sensor_rig: SensorRig) -> None:
 
 def test_imu_silent(sensor_rig: SensorRig) -> None:
     rig = sensor_rig
-    if not _has_imu(rig):
-        pytest.skip("this MAVLink emulator sends no IMU")
     blend = rig.card.locator(".heading-blend")
 
     def stall(stalled: bool) -> Callable[[], None]:

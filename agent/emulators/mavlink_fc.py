@@ -1,7 +1,8 @@
 """Flight-controller emulator: the simulator's RO and IMU as MAVLink 2 over UDP.
 
 Sends each ``FcSample`` when the wall clock reaches its stamp as ODOMETRY (LOCAL_NED position,
-BODY_FRD attitude/velocities, ``time_usec`` = the sample's epoch µs) and, optionally,
+BODY_FRD attitude/velocities, ``time_usec`` = µs since the emulated boot, as PX4 stamps it, so
+odometry and IMU share one clock as on a real autopilot) and, optionally,
 LOCAL_POSITION_NED + ATTITUDE (``time_boot_ms`` since the emulated boot), plus a HEARTBEAT at
 1 Hz, to 127.0.0.1:14550 by default (where ``--fc udp:127.0.0.1:14550`` listens).
 
@@ -176,7 +177,8 @@ class MavlinkFcEmulator(Worker):
         out: list[mavlink.MAVLink_message] = []
         if self._odometry:
             out.append(self._mav.odometry_encode(
-                sample.stamp_ns // 1000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                self._boot_us(sample.stamp_ns),
+                mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
                 *position.tolist(), q_wxyz.tolist(), *v_frd.tolist(), *w_frd.tolist(),
                 _UNKNOWN_COVARIANCE, _UNKNOWN_COVARIANCE,
                 estimator_type=mavlink.MAV_ESTIMATOR_TYPE_VIO,

@@ -33,6 +33,9 @@ from tests.agent.drivers.fc_helpers import Recorder, free_tcp_port, free_udp_por
 REPO = Path(__file__).resolve().parents[3]
 START_NS = 200_000_000
 """The simulated flight starts this far ahead: the emulator is up before its first sample."""
+SAME_CLOCK_NS = 10_000
+"""Odometry and IMU of one instant on one clock mapping: within 10 µs (two mappings settling
+apart differ by the transport's delays, milliseconds under load)."""
 STAMP_TOLERANCE_NS = 20_000_000
 """Mapped stamps within 20 ms of the simulator's: loopback latency plus scheduling, no offset."""
 
@@ -112,6 +115,20 @@ def test_imu_at_100_hz_is_the_simulators_in_flu_on_the_host_clock(rig: Rig) -> N
         error = Rotation.from_matrix(_rotation(msg.orientation).T @ sample.R_odom_base)
         assert error.magnitude() < 1e-6
     assert with_orientation >= len(got) - 5  # ATTITUDE is asked for right after HIGHRES_IMU
+
+
+def test_odometry_and_imu_of_one_instant_get_one_host_stamp(rig: Rig) -> None:
+    """Both are stamped on the autopilot's boot clock, so one mapping places them: the gyro and
+    RO are compared over windows of a quarter second by the heading blend, and two mappings
+    settling apart under load would read as a turn-rate disagreement."""
+    assert wait_for(lambda: len(rig.imu) >= 200 and len(rig.odometry) >= 200, 6.0)
+    imu = np.array([m.header.stamp.to_ns() for m in rig.imu.snapshot()])
+    odometry = np.array([m.header.stamp.to_ns() for m in rig.odometry.snapshot()[50:]])
+    # the simulator samples both at the same 100 Hz instants; one mapping gives both the same
+    # host stamp but for the mapping's creep between the two messages (100 ppm of ~1 ms)
+    after = np.clip(np.searchsorted(imu, odometry), 1, imu.size - 1)
+    gap = np.minimum(np.abs(imu[after] - odometry), np.abs(imu[after - 1] - odometry))
+    assert gap.max() < SAME_CLOCK_NS
 
 
 @pytest.mark.parametrize("rig", [{"highres_imu": False}], indirect=True)

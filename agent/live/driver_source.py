@@ -112,7 +112,8 @@ class DriverSource:
         return {
             "laser_dropped": laser.dropped,
             "laser_corrupt": laser.corrupt,
-            "servo_corrupt": servo.errors.get("corrupt", 0) + servo.errors.get("timeout", 0),
+            "servo_corrupt": servo.errors.get("corrupt", 0),
+            "servo_timeouts": servo.errors.get("timeout", 0),
             "source_dropped": self.dropped,
         }
 

@@ -60,9 +60,10 @@ CORRUPT_ERROR_FRACTION = 0.2
 """A fifth of the laser's scans lost: at 40 Hz and π rad/s each scan is 4.5° of the spin, so a
 sweep's coverage then has holes of 9° and more where the registration has nothing: ERROR."""
 SERVO_LOST_WARN_FRACTION = 0.25
-"""The servo is polled (150 Hz, a 10 ms reply deadline) and its driver counts timeouts with bad
-checksums: a busy host misses deadlines (a fifth of them on a 2-core machine loaded by other
-jobs, the encoder stream still above 100 Hz), so only a quarter lost is the bus failing: WARN."""
+"""The servo is polled (150 Hz, a 10 ms reply deadline): a busy host misses deadlines (a fifth of
+them on a 2-core machine loaded by other jobs, the encoder stream still above 100 Hz), so only a
+quarter of the replies timed out is the bus failing: WARN. (Bad checksums are judged apart, as
+the laser's: a busy host never makes them.)"""
 SERVO_LOST_ERROR_FRACTION = 0.5
 """Half the servo's replies lost: its angle comes at under 75 Hz, in gaps: ERROR."""
 RESIDUAL_WARN_M = 0.05
@@ -224,19 +225,25 @@ def laser_health(arrivals: Arrivals, corrupt: float, state: str | None) -> Healt
 
 
 def servo_health(
-    arrivals: Arrivals, speed: ServoSpeed | None, corrupt: float, state: str | None
+    arrivals: Arrivals,
+    speed: ServoSpeed | None,
+    corrupt: float,
+    state: str | None,
+    timeouts: float = 0.0,
 ) -> Health:
-    """``speed``: the encoder's measured speed; ``corrupt``: the fraction of replies lost lately
-    (:func:`corrupt_fraction`: timeouts and bad checksums)."""
+    """``speed``: the encoder's measured speed; ``corrupt``: the fraction of replies with bad
+    checksums lately, ``timeouts``: of replies that never came (:func:`corrupt_fraction`)."""
     found = rate_health("encoder", arrivals, NOMINAL_ENCODER_HZ)
     if found.level == OK:
         found = _speed_health(speed)
-    errors = _link_errors(
-        "servo replies lost (timeouts, bad checksums):", corrupt,
-        SERVO_LOST_WARN_FRACTION, SERVO_LOST_ERROR_FRACTION,
-    )  # fmt: skip
-    if errors is not None:
-        found = errors.worse(found)
+    for errors in (
+        _link_errors("servo checksum errors on replies:", corrupt,
+                     CORRUPT_WARN_FRACTION, CORRUPT_ERROR_FRACTION),
+        _link_errors("servo replies timed out:", timeouts,
+                     SERVO_LOST_WARN_FRACTION, SERVO_LOST_ERROR_FRACTION),
+    ):  # fmt: skip
+        if errors is not None:
+            found = errors.worse(found)
     if state == "speed_deviation" and speed is not None:  # the measured speed says how much
         return found.worse(Health(WARN, _speed_text(speed, "servo speed off its setpoint: ")))
     return _with_driver(found, "servo", SERVO_STATES, state)

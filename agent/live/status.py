@@ -5,7 +5,7 @@ Statuses (``name``) and their keys (``KeyValue.key``, values as decimal strings)
 
 - ``laser``: ``rate_hz``, ``age_s`` (since the last message), ``dropped``, ``corrupt``
 - ``servo``: ``rate_hz``, ``age_s``, ``speed_rad_s``, ``speed_deviation_pct`` (from π rad/s),
-  ``corrupt`` (replies lost: bad checksums and timeouts)
+  ``corrupt`` (replies with bad checksums), ``timeouts`` (replies that never came)
 - ``fc``: ``rate_hz``, ``age_s``
 - ``imu``: ``rate_hz``, ``age_s``
 - ``odometry``: ``sweeps``, ``correspondences``, ``residual_rms_m``, ``degenerate_directions``,
@@ -125,6 +125,7 @@ def build_status(
     )  # fmt: skip
     servo_in = _arrivals(monitor, TOPIC_JOINT_STATES, stamp_ns)
     servo_corrupt = source_errors.get("servo_corrupt", 0)
+    servo_timeouts = source_errors.get("servo_timeouts", 0)
     speed = monitor.servo_speed()
     servo = _entry(
         "servo",
@@ -132,10 +133,12 @@ def build_status(
             servo_in, speed,
             _corrupt(monitor, "servo_corrupt", servo_corrupt, TOPIC_JOINT_STATES, stamp_ns),
             states.get("servo"),
+            _corrupt(monitor, "servo_timeouts", servo_timeouts, TOPIC_JOINT_STATES, stamp_ns),
         ),
         drone_id, states.get("servo"), rate_hz=servo_in.rate_hz, age_s=servo_in.age_s,
         speed_rad_s=speed.speed_rad_s if speed else 0.0,
         speed_deviation_pct=speed.deviation_pct if speed else -100.0, corrupt=servo_corrupt,
+        timeouts=servo_timeouts,
     )  # fmt: skip
     fc_in = _arrivals(monitor, TOPIC_FC_ODOMETRY, stamp_ns)
     fc = _entry(

@@ -227,13 +227,26 @@ def test_a_few_corrupt_scans_are_amber_a_single_one_no_alarm() -> None:
 
 
 @pytest.mark.parametrize(("lost_per_s", "level"), [(10.0, OK), (40.0, WARN), (100.0, ERROR)])
-def test_servo_replies_lost(lost_per_s: float, level: int) -> None:
+def test_servo_replies_timed_out(lost_per_s: float, level: int) -> None:
     speed = ServoSpeed(math.pi, 0.0)
     lost = policy.corrupt_fraction(corrupt_per_s=lost_per_s, good_per_s=150.0 - lost_per_s)
-    verdict = policy.servo_health(policy.Arrivals(150.0 - lost_per_s, 0.01), speed, lost, "ok")
+    arrivals = policy.Arrivals(150.0 - lost_per_s, 0.01)
+    verdict = policy.servo_health(arrivals, speed, 0.0, "ok", timeouts=lost)
     assert verdict.level == level, verdict
     if level != OK:
-        assert verdict.message.startswith("servo replies lost"), verdict
+        assert verdict.message.startswith("servo replies timed out"), verdict
+
+
+@pytest.mark.parametrize(("bad_per_s", "level"), [(1.0, OK), (12.0, WARN), (40.0, ERROR)])
+def test_servo_checksum_errors_are_judged_as_the_lasers(bad_per_s: float, level: int) -> None:
+    """A busy host misses reply deadlines but never corrupts a reply: bad checksums are the
+    cable, and count from 5 % as the laser's do."""
+    speed = ServoSpeed(math.pi, 0.0)
+    bad = policy.corrupt_fraction(corrupt_per_s=bad_per_s, good_per_s=150.0 - bad_per_s)
+    verdict = policy.servo_health(policy.Arrivals(150.0 - bad_per_s, 0.01), speed, bad, "ok")
+    assert verdict.level == level, verdict
+    if level != OK:
+        assert verdict.message.startswith("servo checksum errors"), verdict
 
 
 @pytest.mark.parametrize(

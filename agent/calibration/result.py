@@ -7,6 +7,16 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 METHODS = ("wall", "motion")
+PROMISES = {
+    "wall": "Standing still, nose square to a flat wall: as good as the nose is square — about "
+    "±1° when lined up by eye, which its σ includes — so it is a quick first setting, never a "
+    "tenth of a degree.",
+    "motion": "From flight, against the flight controller: with the calibration manoeuvre a few "
+    "hundredths of a degree, from an ordinary flight as well as that flight separates the zero "
+    "angle from the FC's velocity bias (its σ says how well), and always relative to the FC's "
+    "own forward axis, so an FC mounted turned on the frame goes unseen.",
+}
+"""What each method can and cannot promise, one sentence each, for the operator's page."""
 
 
 def wrap_angle(angle_rad: float) -> float:

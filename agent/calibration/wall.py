@@ -4,7 +4,9 @@ The drone stands still with its nose square to a flat wall. A wrong zero angle �
 sweep about the spin axis (DESIGN §3: θ' = θ + δ ⇒ p'_mount = R_x(δ) p_mount, and mount x is
 base −z), so the wall's normal, which points along ``base_link`` x for the right zero angle,
 appears at yaw ψ = −δ. With the trial zero angle z₀ the estimate is z₀ + ψ, per sweep, then
-averaged; σ is the spread of the per-sweep values over √n (never below the fit's own σ).
+averaged. The method cannot tell a wrong zero angle from a nose that is not square to the wall:
+σ combines the measurement's own (the spread of the per-sweep values over √n, never below the
+fit's σ) with how square a pilot holds the nose (:data:`NOSE_SQUARE_SIGMA_RAD`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,12 @@ MIN_INLIERS = 500
 MIN_SWEEPS = 2
 STILL_SPEED_M_S = 0.1
 STILL_RATE_RAD_S = np.deg2rad(1.0)
+NOSE_SQUARE_SIGMA_RAD = float(np.deg2rad(1.0))
+"""How square to the wall a pilot holds the nose (1σ), which the method reads as zero angle: lined
+up by eye at a few metres, 1° is 7 cm of difference in distance across a 4 m stretch of wall —
+about what a pilot can judge from the drone's camera or standing behind it — and a flight
+controller's heading hold wanders by a similar amount while it hovers. Pass 0 only for a
+fixture that is square by construction (a jig, or the simulator's exact-square hover)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,8 +136,13 @@ def _still_sweeps(data: RawLogData, sweeps: list[Sweep]) -> list[Sweep]:
     return keep
 
 
-def estimate_wall(data: RawLogData, *, seed: int = 0) -> ZeroAngleEstimate:
-    """The zero angle from sweeps taken standing still, nose square to a flat wall."""
+def estimate_wall(
+    data: RawLogData, *, seed: int = 0, nose_square_sigma_rad: float = NOSE_SQUARE_SIGMA_RAD
+) -> ZeroAngleEstimate:
+    """The zero angle from sweeps taken standing still, nose square to a flat wall; its σ
+    includes ``nose_square_sigma_rad``, how square the nose was held (rad, 1σ)."""
+    if not (np.isfinite(nose_square_sigma_rad) and nose_square_sigma_rad >= 0.0):
+        raise CalibrationError(f"nose squareness σ must be >= 0 rad, got {nose_square_sigma_rad}")
     z0 = data.zero_angle_rad
     sweeps = log_sweeps(data, z0)
     if not sweeps:
@@ -161,11 +174,14 @@ def estimate_wall(data: RawLogData, *, seed: int = 0) -> ZeroAngleEstimate:
     fit_sigma = float(np.sqrt(np.mean([f.sigma_rad**2 for _, f in fits])) / np.sqrt(len(fits)))
     spread_sigma = float(np.std(yaws, ddof=1) / np.sqrt(len(fits)))
     logger.info(
-        "wall: %d sweeps, yaw %.4f° ± %.4f°", len(fits), *np.rad2deg([yaws.mean(), spread_sigma])
+        "wall: %d sweeps, yaw %.4f° ± %.4f° (measurement), nose square to ±%.2f°",
+        len(fits),
+        *np.rad2deg([yaws.mean(), spread_sigma, nose_square_sigma_rad]),
     )
+    measured_sigma = max(spread_sigma, fit_sigma)
     return ZeroAngleEstimate(
         zero_angle_rad=wrap_angle(z0 + float(np.mean(yaws))),
-        sigma_rad=max(spread_sigma, fit_sigma),
+        sigma_rad=float(np.hypot(measured_sigma, nose_square_sigma_rad)),
         method=METHOD,
         span_start_ns=fits[0][0].t0_ns,
         span_end_ns=fits[-1][0].t1_ns,

@@ -95,6 +95,7 @@ def write_sim_log(
     zero_angle_recorded_rad: float | None = None,
     fc_velocity_bias_scale: float = 1.0,
     recorded_profile: DroneProfile | None = None,
+    heading_sigma_rad: float | None = None,
 ) -> dict[str, int]:
     """Simulate ``duration_s`` of ``scenario_name`` into the raw log ``out``.
 
@@ -106,10 +107,13 @@ def write_sim_log(
     ``zero_angle_true_rad`` overrides the scenario's true zero angle; ``zero_angle_recorded_rad``
     is what the log's ``calibration`` metadata claims (default: the truth), as an agent with a
     mis-set calibration would record. ``fc_velocity_bias_scale`` multiplies the flight
-    controller's body-velocity bias σ (a better or worse FC). Returns the number of messages
-    written per topic.
+    controller's body-velocity bias σ (a better or worse FC). ``heading_sigma_rad`` replaces the
+    scenario's seeded heading error σ (0: the exact-square hover). Returns the number of
+    messages written per topic.
     """
     scenario = with_zero_angle(scenario_by_name(scenario_name), zero_angle_true_rad)
+    if heading_sigma_rad is not None:
+        scenario = dataclasses.replace(scenario, heading_sigma_rad=float(heading_sigma_rad))
     if not duration_s > 0:
         raise SimError(f"--duration must be positive, got {duration_s}")
     if recorded_profile is not None and zero_angle_recorded_rad is None:
@@ -132,6 +136,7 @@ def write_sim_log(
             "duration_s": repr(float(duration_s)),
             "true_zero_angle_rad": repr(sim.true_zero_angle_rad),
             "fc_velocity_bias_m_s": repr(fc_noise.velocity_bias_m_s),
+            "heading_error_rad": repr(scenario.heading_error_rad(seed)),
         },
     }
     # Written beside ``out`` and renamed at the end: an interrupted run leaves no log that looks

@@ -63,7 +63,7 @@ class HangarSimulator:
         self._seed = int(seed)
         self._start_ns = int(start_ns)
         self.world: World = build_hangar_world()
-        self.trajectory = scenario.build_trajectory(self._seed)
+        self.trajectory = scenario.trajectory(self._seed)
         self.servo = ServoModel(self._rng(_STREAM_SERVO))
         self.fc_noise = fc_noise or FcNoise()
         """The flight controller's drift and noise magnitudes."""

@@ -7,12 +7,15 @@ duration just repeats the loop. Roll and pitch follow from the acceleration as a
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
+from agent.sim.errors import SimError
 from agent.sim.primitives import FloatArray
 
 GRAVITY_M_S2 = 9.80665
@@ -53,32 +56,58 @@ class TrajectoryState:
 
 
 class LoopTrajectory:
-    """A closed loop through waypoints at a cruise speed and a yaw-rate limit, repeating forever."""
+    """A closed loop through waypoints at a cruise speed and a yaw-rate limit, repeating forever.
+
+    ``times_s`` instead fixes when the loop passes each waypoint: ``len(waypoints) + 1``
+    increasing times from 0, the last the period (back at the first waypoint); speed and
+    yaw-rate limit are then not used.
+    """
 
     def __init__(
-        self, waypoints: list[Waypoint], speed_m_s: float, max_yaw_rate_rad_s: float
+        self,
+        waypoints: list[Waypoint],
+        speed_m_s: float,
+        max_yaw_rate_rad_s: float,
+        *,
+        times_s: Sequence[float] | None = None,
     ) -> None:
         pts = np.array([[w.x, w.y, w.z] for w in waypoints] + [[waypoints[0].x, waypoints[0].y,
                        waypoints[0].z]])  # fmt: skip
         yaws = np.unwrap(np.array([w.yaw_rad for w in waypoints] + [waypoints[0].yaw_rad]))
-        seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        seg_t = np.maximum.reduce(
-            [seg_len / speed_m_s, np.abs(np.diff(yaws)) / max_yaw_rate_rad_s,
-             np.full(seg_len.shape, MIN_SEGMENT_S)]
-        )  # fmt: skip
-        times = np.concatenate([[0.0], np.cumsum(seg_t)])
+        if times_s is None:
+            seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            seg_t = np.maximum.reduce(
+                [seg_len / speed_m_s, np.abs(np.diff(yaws)) / max_yaw_rate_rad_s,
+                 np.full(seg_len.shape, MIN_SEGMENT_S)]
+            )  # fmt: skip
+            times = np.concatenate([[0.0], np.cumsum(seg_t)])
+        else:
+            times = np.asarray(times_s, dtype=np.float64)
+            if (
+                times.shape != (len(waypoints) + 1,)
+                or times[0] != 0.0
+                or np.any(np.diff(times) <= 0)
+            ):
+                raise SimError("times_s: one increasing time per waypoint from 0, then the period")
         self.period_s = float(times[-1])
         self._yaw_gain_rad = float(yaws[-1] - yaws[0])
+        self._yaw_offset_rad = 0.0
         residual = yaws - self._yaw_gain_rad * times / self.period_s
         self._position = CubicSpline(times, pts, bc_type="periodic")
         self._yaw = CubicSpline(times, residual, bc_type="periodic")
+
+    def turned(self, yaw_offset_rad: float) -> LoopTrajectory:
+        """The same loop with every heading turned by ``yaw_offset_rad`` (positions unchanged)."""
+        out = copy.copy(self)
+        out._yaw_offset_rad = self._yaw_offset_rad + float(yaw_offset_rad)
+        return out
 
     def _yaw_at(self, t: FloatArray, nu: int = 0) -> FloatArray:
         tau = np.mod(t, self.period_s)
         value = np.asarray(self._yaw(tau, nu))
         if nu == 0:
             turns = np.floor(t / self.period_s)
-            return value + self._yaw_gain_rad * (tau / self.period_s + turns)
+            return value + self._yaw_gain_rad * (tau / self.period_s + turns) + self._yaw_offset_rad
         if nu == 1:
             return value + self._yaw_gain_rad / self.period_s
         return value

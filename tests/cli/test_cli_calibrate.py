@@ -31,11 +31,13 @@ def test_calibrate_prints_estimate_change_and_json(wall_log: Path) -> None:
     result = json.loads(lines[-1])
     assert set(result) == {"zero_angle_rad", "sigma_rad", "method"}
     assert result["method"] == "wall"
-    assert abs(result["zero_angle_rad"] - TRUE_RAD) < math.radians(0.1)
-    assert 0 < result["sigma_rad"] < math.radians(0.1)
+    # The hover's nose is square to the wall only as a pilot holds it (~1°): σ says so.
+    assert abs(result["zero_angle_rad"] - TRUE_RAD) <= 3 * result["sigma_rad"]
+    assert math.radians(0.9) < result["sigma_rad"] < math.radians(1.1)
     text = "\n".join(lines[:-1])
     assert "±" in text and "rad" in text and "°" in text
-    assert "change vs the log's calibration" in text and "+5.7" in text  # 0.1 rad = 5.73°
+    change_deg = math.degrees(result["zero_angle_rad"] - RECORDED_RAD)  # ≈ 0.1 rad = 5.73°
+    assert "change vs the log's calibration" in text and f"{change_deg:+.4f}°" in text
     assert "calibrating" in done.stderr  # progress goes to stderr
 
 

@@ -16,12 +16,15 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import Page, expect
 
+from agent.sim.scenarios import SCENARIOS
 from server.calibration import calibration_extension
 from tests.e2e.conftest import OPERATOR_PASSWORD, login_settings, serving
 
 START_TIMEOUT_S = 20.0
 AGENT_TIMEOUT_MS = 60_000
 SIM_TRUE_ZERO_RAD = 0.0375  # the static scenario's zero angle (DEFAULT_ZERO_ANGLE_RAD)
+NOSE_DEG = math.degrees(SCENARIOS["static"].heading_error_rad(0))
+"""How far off square the simulated pilot holds the nose (``tam agent --sim`` flies seed 0)."""
 ESTIMATE_SECONDS = 8
 
 
@@ -87,10 +90,10 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
         expect(page.locator("#cal-in-force")).to_contain_text(f"{SIM_TRUE_ZERO_RAD:.6f} rad",
                                                              timeout=AGENT_TIMEOUT_MS)  # fmt: skip
         expect(page.locator("#cal-points")).not_to_have_text("0", timeout=AGENT_TIMEOUT_MS)
-        # With the true zero angle the wall in front is square to the nose.
+        # With the true zero angle the wall in front is as square as the pilot holds the nose.
         expect(page.locator("#cal-wall-yaw")).to_have_text(re.compile(r"^-?\d"))
         yaw = page.locator("#cal-wall-yaw").inner_text()
-        assert abs(float(yaw.rstrip("°"))) < 0.5, yaw
+        assert abs(abs(float(yaw.rstrip("°"))) - abs(NOSE_DEG)) < 0.5, yaw
         before = page.eval_on_selector("#cal-top-view", "c => c.toDataURL()")
 
         page.eval_on_selector(
@@ -102,7 +105,7 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
         after = page.eval_on_selector("#cal-top-view", "c => c.toDataURL()")
         assert after != before, "the preview did not change with the slider"
         moved_yaw = float(page.locator("#cal-wall-yaw").inner_text().rstrip("°"))
-        assert abs(abs(moved_yaw) - 3.0) < 0.5, moved_yaw  # the wall turned by the change
+        assert abs(abs(moved_yaw - float(yaw.rstrip("°"))) - 3.0) < 0.5, moved_yaw  # turned by it
         candidate_deg = float(page.locator("#cal-candidate").input_value())
         page.screenshot(path=str(tmp_path / "calibration.png"))  # for a human look
 
@@ -121,7 +124,7 @@ def test_slider_preview_apply_and_restart(station: Station, page: Page, tmp_path
         page.click("#cal-estimate")
         expect(page.locator("#cal-estimate-out")).to_contain_text("±", timeout=AGENT_TIMEOUT_MS)
         estimated_deg = float(page.locator("#cal-estimate-out").inner_text().split("°")[0])
-        assert abs(estimated_deg - math.degrees(SIM_TRUE_ZERO_RAD)) < 0.1
+        assert abs(estimated_deg - (math.degrees(SIM_TRUE_ZERO_RAD) - NOSE_DEG)) < 0.1
         page.click("#cal-use-estimate")
         assert abs(float(page.locator("#cal-candidate").input_value()) - estimated_deg) < 0.01
 

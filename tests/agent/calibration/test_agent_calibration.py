@@ -3,6 +3,7 @@ recorded in the onboard raw log, previewed and estimated on command."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -26,6 +27,9 @@ from shared.topics import TOPIC_TF_STATIC
 
 ZERO_RAD = 0.0375
 WAIT_S = 60.0
+SQUARE_STATIC = dataclasses.replace(scenario_by_name("static"), heading_sigma_rad=0.0)
+"""The hover exactly square to the wall: these tests check how a zero angle is applied, not
+how square a pilot holds the nose."""
 
 
 def _set(cal: AgentCalibration, **body: object) -> dict[str, object]:
@@ -120,7 +124,7 @@ def _wall_yaw(snap: SweepSnapshot) -> float:
 
 def test_a_new_zero_angle_turns_every_sweep_from_then_on(tmp_path: Path) -> None:
     """Applied live: the wall the drone faces turns by −Δ in the sweeps registered after it."""
-    sim = HangarSimulator(scenario_by_name("static"), seed=2)
+    sim = HangarSimulator(SQUARE_STATIC, seed=2)
     true_rad = sim.true_zero_angle_rad
     pipeline = LivePipeline(TamConfig(), true_rad)
     cal = AgentCalibration("d1", true_rad, "simulator", tmp_path / "c.json")
@@ -152,7 +156,7 @@ def test_a_new_zero_angle_turns_every_sweep_from_then_on(tmp_path: Path) -> None
 
 
 def test_estimate_command_runs_over_the_last_seconds(tmp_path: Path) -> None:
-    sim = HangarSimulator(scenario_by_name("static"), seed=6)
+    sim = HangarSimulator(SQUARE_STATIC, seed=6)
     cal = AgentCalibration("d1", 0.0, "configuration", None)  # 2.15° off the sim's truth
     cal.ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
     for event in sim.events(8.0):

@@ -50,8 +50,8 @@ def test_the_wall_is_found_whatever_triples_are_drawn(wall_yaw_deg: float) -> No
         assert 550 <= fit.inliers <= 600
 
 
-def test_every_still_sweep_of_a_hover_shows_the_wall(static_log: Path) -> None:
-    data = load_raw_log(static_log)
+def test_every_still_sweep_of_a_hover_shows_the_wall(square_static_log: Path) -> None:
+    data = load_raw_log(square_static_log)
     still = _still_sweeps(data, log_sweeps(data, RECORDED_RAD))
     assert len(still) >= 10
     rng = np.random.default_rng(0)

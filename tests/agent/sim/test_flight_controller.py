@@ -2,8 +2,17 @@
 
 from __future__ import annotations
 
-import numpy as np
+import dataclasses
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from agent.cli.main import main
+from agent.rawlog import RawLogReader
+from agent.sim.errors import SimError
+from agent.sim.flight_controller import FcNoise
+from agent.sim.runner import write_sim_log
 from agent.sim.samples import FcSample, GroundTruthSample, ImuSample
 from agent.sim.scenarios import SCENARIOS
 from agent.sim.simulator import HangarSimulator
@@ -60,3 +69,44 @@ def test_imu_measures_gravity_while_flying_level() -> None:
     accel = np.mean([s.linear_acceleration_base for s in imu], axis=0)
     np.testing.assert_allclose(accel, [0.0, 0.0, GRAVITY_M_S2], atol=0.02)
     assert len(imu) == 200
+
+
+def _velocity_error_m_s(noise: FcNoise, seed: int = 3, duration_s: float = 60.0) -> np.ndarray:
+    """The FC's body-velocity error (N, 3) over an orbit flown with ``noise``."""
+    sim = HangarSimulator(SCENARIOS["orbit"], seed, fc_noise=noise)
+    fc, gt = [], []
+    for event in sim.events(duration_s, include_scans=False):
+        if isinstance(event, FcSample):
+            fc.append(event)
+        elif isinstance(event, GroundTruthSample):
+            gt.append(event)
+    v_fc = np.array([s.linear_velocity_base for s in fc])
+    state = sim.trajectory.state(np.array([sim.to_s(s.stamp_ns) for s in gt]))
+    v_true = np.einsum("nji,nj->ni", state.R_odom_base, state.velocity)
+    return np.asarray(v_fc - v_true)
+
+
+def test_the_velocity_bias_scale_makes_a_better_or_worse_flight_controller() -> None:
+    nominal = FcNoise()
+    worse = nominal.with_velocity_bias_scale(4.0)
+    assert worse.velocity_bias_m_s == 4.0 * nominal.velocity_bias_m_s
+    assert dataclasses.replace(worse, velocity_bias_m_s=nominal.velocity_bias_m_s) == nominal
+    with pytest.raises(SimError):
+        nominal.with_velocity_bias_scale(-1.0)
+    # Same seed, same draws: the slow part of the error (1 s means) scales by 4, the white not.
+    slow = [
+        _velocity_error_m_s(n)[: 6000 // 100 * 100].reshape(-1, 100, 3).mean(axis=1)
+        for n in (nominal, worse)
+    ]
+    ratio = np.std(slow[1]) / np.std(slow[0])
+    assert 3.0 < ratio < 4.2
+
+
+def test_a_sim_log_records_the_flight_controller_it_flew(tmp_path: Path) -> None:
+    out = tmp_path / "worse.mcap"
+    assert main(["sim", "--duration", "0.3", "--seed", "1", "--out", str(out),
+                 "--fc-bias-scale", "4", "--no-progress"]) == 0  # fmt: skip
+    simulation = RawLogReader(out).metadata()["simulation"]
+    assert float(simulation["fc_velocity_bias_m_s"]) == pytest.approx(0.06)
+    with pytest.raises(SimError, match="fc-bias-scale"):
+        write_sim_log("orbit", 0.3, 1, tmp_path / "bad.mcap", fc_velocity_bias_scale=-2.0)

@@ -215,7 +215,9 @@ def calibrate(args: argparse.Namespace) -> int:
     def progress(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
-    est = estimate_zero_angle(data, args.method, config=setup.config, progress=progress)
+    est = estimate_zero_angle(
+        data, args.method, config=setup.config, progress=progress, fc_prior=setup.fc_prior
+    )
     deg, sigma_deg = math.degrees(est.zero_angle_rad), math.degrees(est.sigma_rad)
     print(
         f"zero angle: {deg:.4f}° ± {sigma_deg:.4f}° ({est.zero_angle_rad:.6f} ± "

@@ -12,6 +12,7 @@ import logging
 from dataclasses import dataclass
 from typing import Any
 
+from agent.calibration.fc_prior import FcBiasPrior
 from agent.odometry.config import TamConfig
 from agent.offline.log_data import RawLogData
 from agent.profile import DroneProfile, T_base_laser_mount, odometry_config
@@ -29,6 +30,15 @@ class LogSetup:
     config: TamConfig
     profile: DroneProfile | None
     description: str
+
+    @property
+    def fc_prior(self) -> FcBiasPrior | None:
+        """The profile's FC velocity-bias figures, centring the motion calibration's prior
+        (None: the calibration's own broad default)."""
+        if self.profile is None:
+            return None
+        fc = self.profile.sensors.fc
+        return FcBiasPrior(fc.velocity_bias_sigma_m_s, fc.velocity_bias_time_s)
 
 
 def log_setup(

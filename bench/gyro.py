@@ -51,7 +51,6 @@ import datetime  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
-import platform  # noqa: E402
 import shlex  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -273,6 +272,59 @@ def _paired(on: list[float], off: list[float]) -> tuple[float, float, float, int
     return float(np.median(d)), float(d.mean()), se, int(np.sum(d < 0))
 
 
+SUMMARY_METRICS = (METRICS[0], METRICS[2], METRICS[4])
+"""APE, the flight's heading and the worst tag: what the pooled summary compares."""
+
+
+def _sign_test_p(helped: int, n: int) -> float:
+    """Two-sided sign test: the chance of a split at least this uneven if on and off were alike."""
+    k = min(helped, n - helped)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
+
+
+def summary(runs: list[Run]) -> list[str]:
+    """Each feature's paired effect pooled over every sensor set, scenario and seed, and per
+    group (mean ± standard error, seeds where it helped)."""
+    groups = list(dict.fromkeys((r.variant, r.scenario) for r in runs))
+    by = {(r.variant, r.scenario, r.config, r.seed): r for r in runs}
+    out = [
+        "## Summary: paired differences on − off (negative: the feature helps)",
+        "",
+        "Pooled over every sensor set, scenario and seed: mean ± standard error, pairs where the "
+        "feature helped, and the two-sided sign test's p (the chance of so uneven a split if "
+        "the feature made no difference); then each group's mean ± standard error (helped).",
+        "",
+        "| feature (on vs off) | metric | pooled | "
+        + " | ".join(f"{scenario} `{variant}`" for variant, scenario in groups)
+        + " |",
+        "|---|---|---|" + "---|" * len(groups),
+    ]
+    for feature, on, off in PAIRS:
+        for name, unit, f, k in SUMMARY_METRICS:
+            pooled: list[float] = []
+            cells = []
+            for variant, scenario in groups:
+                seeds = sorted(
+                    {r.seed for r in runs if (r.variant, r.scenario) == (variant, scenario)}
+                )
+                d = np.array(
+                    [
+                        (f(by[(variant, scenario, on, s)]) - f(by[(variant, scenario, off, s)])) * k
+                        for s in seeds
+                    ]
+                )
+                pooled.extend(d)
+                se = d.std(ddof=1) / math.sqrt(d.size) if d.size > 1 else math.nan
+                cells.append(f"{d.mean():+.1f} ± {se:.1f} ({int(np.sum(d < 0))}/{d.size})")
+            p = np.asarray(pooled)
+            helped = int(np.sum(p < 0))
+            se = p.std(ddof=1) / math.sqrt(p.size) if p.size > 1 else math.nan
+            sign_p = _sign_test_p(helped, p.size)
+            head = f"{p.mean():+.1f} ± {se:.1f} ({helped}/{p.size}, p {sign_p:.2g})"
+            out.append(f"| {feature} | {name} {unit} | {head} | " + " | ".join(cells) + " |")
+    return [*out, ""]
+
+
 def tables(runs: list[Run]) -> list[str]:
     """Per sensor set and scenario: medians per configuration, paired differences per feature
     (medians and mean ± standard error), and each seed's paired differences."""
@@ -306,8 +358,10 @@ def tables(runs: list[Run]) -> list[str]:
             "standard error of the mean / seeds where it helped; the last row is the seed-to-seed "
             "spread (standard deviation over seeds, all on) for scale:",
             "",
-            "| feature (on vs off) | " + " | ".join(f"{n} {u}" for n, u, _, _ in METRICS) + " |",
-            "|---|" + "---|" * len(METRICS),
+            "| feature (on vs off) | "
+            + " | ".join(f"{n} {u}" for n, u, _, _ in METRICS)
+            + " | yaw at 1st knot, signed shift m° (mean ± SE / seeds > 0) |",
+            "|---|" + "---|" * (len(METRICS) + 1),
         ]
         for feature, on, off in PAIRS:
             cells = []
@@ -316,12 +370,19 @@ def tables(runs: list[Run]) -> list[str]:
                     [f(by[(on, s)]) * k for s in seeds], [f(by[(off, s)]) * k for s in seeds]
                 )
                 cells.append(f"{med:+.2f} / {mean:+.2f} ± {se:.2f} / {helped}")
+            shift = np.array([by[(on, s)].knot_yaw_deg - by[(off, s)].knot_yaw_deg for s in seeds])
+            shift_se = shift.std(ddof=1) / math.sqrt(shift.size) if shift.size > 1 else math.nan
+            cells.append(
+                f"{shift.mean() * 1e3:+.1f} ± {shift_se * 1e3:.1f} / {int(np.sum(shift > 0))}"
+            )
             out.append(f"| {feature} | " + " | ".join(cells) + " |")
         spread = [
             f"{np.std([f(by[(ALL_ON, s)]) * k for s in seeds], ddof=1):.2f}"
+            if len(seeds) > 1
+            else "nan"
             for _, _, f, k in METRICS
         ]
-        out += ["| seed-to-seed σ (all on) | " + " | ".join(spread) + " |", ""]
+        out += ["| seed-to-seed σ (all on) | " + " | ".join(spread) + " | |", ""]
         out += [
             "Per seed, on − off (" + ", ".join(f"{n} {u}" for n, u, _, _ in METRICS) + "):",
             "",
@@ -356,39 +417,44 @@ def tables(runs: list[Run]) -> list[str]:
     return out
 
 
-def _machine() -> str:
-    uname = " ".join(platform.uname())
-    load = os.getloadavg()
-    return f"`{uname}`, nproc {os.cpu_count()}, load average at the end {load[0]:.1f}"
-
-
-def _revision() -> str:
+def _output(*command: str) -> str:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OMP_")}  # nproc reads them
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
+        run = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
+        return run.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    return head + (" (working tree with uncommitted changes)" if dirty else "")
 
 
-def report(runs: list[Run], duration_s: float, elapsed_s: float, command: str, cpu: str) -> str:
+def run_facts() -> dict[str, str]:
+    """Date, machine and code the run starts with (the modules are loaded then)."""
+    dirty = _output("git", "status", "--porcelain", "--untracked-files=no")
+    return {
+        "date": datetime.date.today().isoformat(),
+        "uname": _output("uname", "-a"),
+        "nproc": _output("nproc"),
+        "git": _output("git", "rev-parse", "--short", "HEAD")
+        + (" with uncommitted changes in the working tree" if dirty else ""),
+    }
+
+
+def report(runs: list[Run], record: dict[str, Any]) -> str:
+    """The results file: facts of the run (``record``), what was measured, the tables."""
     seeds = sorted({r.seed for r in runs})
     scenarios = list(dict.fromkeys(r.scenario for r in runs))
+    facts = record["facts"]
     return "\n".join(
         [
             "# Gyro features: each with and without (python bench/gyro.py)",
             "",
-            f"Date {datetime.date.today().isoformat()}; machine {_machine()}; git {_revision()}.",
-            f"Command: `{command}` ({elapsed_s / 60:.0f} min, {cpu}).",
+            f"Date {facts['date']}; machine `{facts['uname']}`, nproc {facts['nproc']}, load "
+            f"average at the end {record['load_end']:.1f}; code: git {facts['git']} at the "
+            "start of the run.",
             "",
-            f"{duration_s:.0f} s flights, scenarios {', '.join(scenarios)}, seeds "
+            f"Command: `{record['command']}` ({record['elapsed_s'] / 60:.0f} min, "
+            f"{record['cpu']}).",
+            "",
+            f"{record['duration_s']:.0f} s flights, scenarios {', '.join(scenarios)}, seeds "
             f"{', '.join(map(str, seeds))} (a report set: no setting was tuned on them). Each "
             "log simulated once and processed by `tam process`'s pipeline in four "
             "configurations: the one the log's profile implies (all on), and with the heading "
@@ -403,6 +469,7 @@ def report(runs: list[Run], duration_s: float, elapsed_s: float, command: str, c
             "(0.0115°/√s); `fc3x-gyro2x` = heading walk 3× (0.06°/√s), gyro white noise 2× "
             "(0.023°/√s). The blend weight is derived from the log's profile.",
             "",
+            *summary(runs),
             *tables(runs),
         ]
     )
@@ -421,12 +488,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("bench/results/gyro.md"))
     args = parser.parse_args(argv)
     command = "python " + shlex.join(sys.argv)
-    cpu = f"pinned to core {args.core}" if args.core >= 0 else "not pinned"
     if args.from_rows is not None:
-        saved = json.loads(args.from_rows.read_text())
-        runs = [Run(**r) for r in saved["runs"]]
-        text = report(runs, saved["duration_s"], saved["elapsed_s"], saved["command"], saved["cpu"])
+        record = json.loads(args.from_rows.read_text())
+        runs = [Run(**r) for r in record["runs"]]
     else:
+        cpu = f"pinned to core {args.core}" if args.core >= 0 else "not pinned"
+        record = {
+            "command": command,
+            "cpu": cpu,
+            "duration_s": args.duration,
+            "facts": run_facts(),
+            "runs": [],
+        }
         if args.core >= 0 and hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {args.core})
         started = time.perf_counter()
@@ -438,18 +511,12 @@ def main(argv: list[str] | None = None) -> int:
                 for scenario in args.scenarios:
                     for seed in args.seeds:
                         runs.extend(run_log(variant, scenario, seed, args.duration, logs))
+                        record["runs"] = [dataclasses.asdict(r) for r in runs]
+                        record["elapsed_s"] = time.perf_counter() - started
+                        record["load_end"] = os.getloadavg()[0]
                         if args.rows is not None:
-                            rows = [dataclasses.asdict(r) for r in runs]
-                            elapsed = time.perf_counter() - started
-                            record = {
-                                "runs": rows,
-                                "duration_s": args.duration,
-                                "elapsed_s": elapsed,
-                                "command": command,
-                                "cpu": cpu,
-                            }
                             args.rows.write_text(json.dumps(record))
-        text = report(runs, args.duration, time.perf_counter() - started, command, cpu)
+    text = report(runs, record)
     print(text)
     if args.out is not None:
         args.out.write_text(text + "\n")

@@ -18,6 +18,7 @@ from types import FrameType
 
 import psutil
 
+from agent.calibration import FcBiasPrior
 from agent.live.calibration import AgentCalibration
 from agent.live.commands import info_handler
 from agent.live.errors import LiveError
@@ -31,7 +32,13 @@ from agent.live.sources import SensorSource
 from agent.live.status import AgentCounters, SystemLoad, build_status
 from agent.odometry.config import TamConfig
 from agent.odometry.tracker import SweepResult
-from agent.profile import PROFILE_METADATA, DroneProfile, odometry_config, profile_record
+from agent.profile import (
+    PROFILE_METADATA,
+    DroneProfile,
+    T_base_laser_mount,
+    odometry_config,
+    profile_record,
+)
 from agent.profile.model import ZeroAngle
 from shared import keys, msgs
 from shared.topics import TOPIC_FC_ODOMETRY
@@ -81,9 +88,12 @@ class LiveAgent:
         self.camera_model: dict[str, str] | None = None
         """The attached camera's model (``shared.camera.camera_metadata``), for ``cmd/info``."""
         zero = profile.zero_angle
+        fc = profile.sensors.fc
         self.calibration = AgentCalibration(
             self.drone_id, zero.value_rad, zero.source, calibration_file,
-            store=self._profile_store,
+            store=self._profile_store, config=self.config,
+            fc_prior=FcBiasPrior(fc.velocity_bias_sigma_m_s, fc.velocity_bias_time_s),
+            T_base_mount=T_base_laser_mount(profile),
         )  # fmt: skip
         self.publisher.add_command(
             "info",

@@ -10,9 +10,18 @@ Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
 - ``calibration/preview``: the last sweep's polar data (ranges, beam angles, encoder angles,
   mount), so a page can re-project it with any candidate zero angle.
 - ``calibration/estimate``: payload ``{"method", "seconds"}`` starts an estimate over the last N s
-  of raw data; no payload → the job's state and result. The estimate (the motion method runs the
-  odometry several times) works in a separate, niced process, so it neither holds the GIL nor
-  competes at the flight loop's priority.
+  of raw data, ``{"method", "manoeuvre": true}`` over exactly the data since the manoeuvre's
+  start (as far back as the ring holds); no payload → the job's state and result. The estimate
+  (the motion method runs the odometry several times) works in a separate, niced process, so it
+  neither holds the GIL nor competes at the flight loop's priority; it runs with the agent's own
+  odometry configuration and the drone profile's FC bias figures.
+- ``calibration/manoeuvre``: payload ``{"action": "start"}`` marks the start of the calibration
+  manoeuvre now (a second start starts afresh); no payload → JSON progress since the start (the
+  last 120 s when never started): ``predicted_sigma_rad`` (null before enough motion),
+  ``target_sigma_rad``, ``along_legs``, ``across_legs``, ``legs_per_direction``, ``fraction``
+  (0–1), ``done``, ``message`` (what is still to fly), ``started_ns`` (null when never
+  started), ``seconds`` (the span looked at) and ``instructions`` (what to fly). From the FC's
+  poses alone (see :mod:`agent.live.manoeuvre`): cheap enough to poll once a second.
 
 Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value),
 ``conflict:`` (stale expected value, an estimate already running) or ``unavailable:`` (no sweep
@@ -38,16 +47,27 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
-from agent.calibration import CHOICES, CalibrationError, estimate_zero_angle, wrap_angle
-from agent.calibration.buffer import DEFAULT_KEEP_S, RawRing
+from agent.calibration import (
+    CHOICES,
+    CalibrationError,
+    FcBiasPrior,
+    estimate_zero_angle,
+    wrap_angle,
+)
+from agent.calibration.buffer import DEFAULT_KEEP_S
 from agent.live.commands import CommandError
+from agent.live.manoeuvre import CalibrationRing, Manoeuvre
 from agent.live.pipeline import SweepSnapshot
+from agent.odometry.config import TamConfig
 from agent.offline.log_data import RawLogData
 from shared.errors import TamError
 from shared.timeutil import NS_PER_S
 
 logger = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_CALIBRATION_DIR = Path("~/.config/tam")
 HISTORY_LIMIT = 50
@@ -55,6 +75,8 @@ MAX_TEXT = 80
 PREVIEW_BEAM_STRIDE = 3
 """Every 3rd beam (0.75°) of the last sweep goes to the preview: ~14 k points."""
 MIN_ESTIMATE_S = 5.0
+"""Shortest span (s) an estimate is started over: fewer than five sweeps tell neither method
+anything."""
 ESTIMATE_NICENESS = 10
 INVALID = "invalid: "
 CONFLICT = "conflict: "
@@ -204,7 +226,7 @@ def _text(body: dict[str, Any], key: str, default: str) -> str:
 
 
 class AgentCalibration:
-    """The zero angle in force on this agent, and its three command handlers."""
+    """The zero angle in force on this agent, and its four command handlers."""
 
     def __init__(
         self,
@@ -215,10 +237,16 @@ class AgentCalibration:
         keep_s: float = DEFAULT_KEEP_S,
         *,
         store: StateStore | None = None,
+        config: TamConfig | None = None,
+        fc_prior: FcBiasPrior | None = None,
+        T_base_mount: FloatArray | None = None,
     ) -> None:
         """``store`` persists changes (e.g. :class:`agent.live.profile_store.ProfileStore`);
         without one, ``calibration_file`` (a :class:`CalibrationFile`) does, if given. A value
-        already stored wins over ``zero_angle_rad``."""
+        already stored wins over ``zero_angle_rad``. Estimates and the manoeuvre's progress use
+        the odometry configuration ``config`` the agent flies with, the drone profile's FC bias
+        figures ``fc_prior`` and its laser mount ``T_base_mount`` (defaults: the estimators'
+        own, and the mount received on ``/tf_static``)."""
         self.drone_id = drone_id
         if store is None and calibration_file is not None:
             store = CalibrationFile(calibration_file)
@@ -227,7 +255,10 @@ class AgentCalibration:
         self.state = stored or CalibrationState(wrap_angle(zero_angle_rad), source)
         if stored is not None:
             logger.info("zero angle %.6f rad from %s", stored.zero_angle_rad, store)
-        self.ring = RawRing(keep_s)
+        self.ring = CalibrationRing(keep_s)
+        self.config = config
+        self.fc_prior = fc_prior
+        self.manoeuvre = Manoeuvre(self.ring, fc_prior, T_base_mount)
         self._pipeline: _Pipeline | None = None
         self._recorder: _Recorder | None = None
         self._lock = threading.Lock()
@@ -250,6 +281,7 @@ class AgentCalibration:
         publisher.add_command("calibration", self.handle_calibration)
         publisher.add_command("calibration/preview", self.handle_preview)
         publisher.add_command("calibration/estimate", self.handle_estimate)
+        publisher.add_command("calibration/manoeuvre", self.handle_manoeuvre)
 
     # -- cmd/calibration ---------------------------------------------------------------------
 
@@ -314,42 +346,76 @@ class AgentCalibration:
     def handle_estimate(self, payload: bytes | None) -> bytes:
         if payload:
             body = _parse_object(payload)
+            unknown = sorted(set(body) - {"method", "seconds", "manoeuvre"})
+            if unknown:
+                raise CommandError(f"{INVALID}unknown field(s) {', '.join(unknown)}")
             method = body.get("method", "auto")
             if method not in CHOICES:
                 raise CommandError(f"{INVALID}method must be one of {', '.join(CHOICES)}")
-            seconds = body.get("seconds", 20.0)
-            keep_s = self.ring.keep_ns / NS_PER_S
-            if (
-                isinstance(seconds, bool)
-                or not isinstance(seconds, int | float)
-                or not (MIN_ESTIMATE_S <= seconds <= keep_s)
-            ):
-                raise CommandError(
-                    f"{INVALID}seconds must be a number in [{MIN_ESTIMATE_S:g}, {keep_s:g}]"
-                )
-            self._start_job(str(method), float(seconds))
+            over_manoeuvre = body.get("manoeuvre", False)
+            if not isinstance(over_manoeuvre, bool):
+                raise CommandError(f"{INVALID}manoeuvre must be true or false")
+            if over_manoeuvre:
+                if "seconds" in body:
+                    raise CommandError(f"{INVALID}give seconds or manoeuvre, not both")
+                start_ns, seconds = self._manoeuvre_span()
+            else:
+                start_ns, seconds = None, self._seconds(body.get("seconds", 20.0))
+            self._start_job(str(method), seconds, start_ns)
         with self._lock:
             return json.dumps(self._job).encode("utf-8")
 
-    def _start_job(self, method: str, seconds: float) -> None:
+    def _seconds(self, seconds: Any) -> float:
+        keep_s = self.ring.keep_ns / NS_PER_S
+        if (
+            isinstance(seconds, bool)
+            or not isinstance(seconds, int | float)
+            or not (MIN_ESTIMATE_S <= seconds <= keep_s)
+        ):
+            raise CommandError(
+                f"{INVALID}seconds must be a number in [{MIN_ESTIMATE_S:g}, {keep_s:g}]"
+            )
+        return float(seconds)
+
+    def _manoeuvre_span(self) -> tuple[int, float]:
+        """The manoeuvre's start (bounded by what the ring holds) and its span so far (s)."""
+        started = self.manoeuvre.started_ns
+        if started is None:
+            raise CommandError(f"{CONFLICT}no manoeuvre started: start it, fly it, then estimate")
+        seconds = min(self.manoeuvre.span_s(), self.ring.keep_ns / NS_PER_S)
+        if seconds < MIN_ESTIMATE_S:
+            raise CommandError(
+                f"{UNAVAILABLE}only {seconds:.1f} s flown since the manoeuvre's start "
+                f"(an estimate needs {MIN_ESTIMATE_S:g} s; the manoeuvre takes about 70 s)"
+            )
+        return started, seconds
+
+    def _start_job(self, method: str, seconds: float, start_ns: int | None) -> None:
         with self._lock:
             if self._job_thread is not None and self._job_thread.is_alive():
                 raise CommandError(f"{CONFLICT}an estimate is already running")
             self._job = {"state": "running", "method": method, "seconds": seconds,
-                         "started_at": time.time(), "result": None, "error": None}  # fmt: skip
+                         "manoeuvre_started_ns": start_ns, "started_at": time.time(),
+                         "result": None, "error": None}  # fmt: skip
             self._job_thread = threading.Thread(
-                target=self._run_job, args=(method, seconds), name="tam-calibrate", daemon=True
-            )
+                target=self._run_job, args=(method, seconds, start_ns), name="tam-calibrate",
+                daemon=True,
+            )  # fmt: skip
             self._job_thread.start()
 
-    def _run_job(self, method: str, seconds: float) -> None:
+    def _run_job(self, method: str, seconds: float, start_ns: int | None) -> None:
         result: dict[str, Any] | None = None
         error: str | None = None
         try:
-            data = self.ring.data(seconds, self.zero_angle_rad)
+            zero = self.zero_angle_rad
+            if start_ns is None:
+                data = self.ring.data(seconds, zero)
+            else:
+                data = self.ring.data_since(start_ns, zero)
             spawn = multiprocessing.get_context("spawn")  # no fork of a threaded process
             with ProcessPoolExecutor(max_workers=1, mp_context=spawn) as pool:
-                result = pool.submit(estimate_in_child, data, method).result()
+                job = pool.submit(estimate_in_child, data, method, self.config, self.fc_prior)
+                result = job.result()
         except CalibrationError as exc:
             error = str(exc)
         except Exception as exc:  # the flight goes on
@@ -359,12 +425,37 @@ class AgentCalibration:
             self._job = {**self._job, "state": "failed" if error else "done",
                          "result": result, "error": error, "finished_at": time.time()}  # fmt: skip
 
+    # -- cmd/calibration/manoeuvre ------------------------------------------------------------
 
-def estimate_in_child(data: RawLogData, method: str) -> dict[str, Any]:
-    """The estimate as JSON, run in the estimator process at a lower priority."""
+    def handle_manoeuvre(self, payload: bytes | None) -> bytes:
+        if payload:
+            body = _parse_object(payload)
+            unknown = sorted(set(body) - {"action"})
+            if unknown:
+                raise CommandError(f"{INVALID}unknown field(s) {', '.join(unknown)}")
+            action = body.get("action")
+            if action != "start":
+                raise CommandError(f'{INVALID}action must be "start", got {action!r}')
+            started = self.manoeuvre.start()
+            logger.info("calibration manoeuvre started at %d ns", started)
+        try:
+            progress = self.manoeuvre.progress()
+        except CalibrationError as exc:
+            raise CommandError(f"{UNAVAILABLE}{exc}") from None
+        return json.dumps(progress).encode("utf-8")
+
+
+def estimate_in_child(
+    data: RawLogData,
+    method: str,
+    config: TamConfig | None = None,
+    fc_prior: FcBiasPrior | None = None,
+) -> dict[str, Any]:
+    """The estimate as JSON, run in the estimator process at a lower priority, with the agent's
+    odometry configuration and the profile's FC bias figures."""
     with contextlib.suppress(OSError):  # not allowed: run at the normal priority
         os.nice(ESTIMATE_NICENESS)
-    return estimate_zero_angle(data, method).to_json()
+    return estimate_zero_angle(data, method, config=config, fc_prior=fc_prior).to_json()
 
 
 def preview_json(sweep: SweepSnapshot, zero_angle_in_force_rad: float) -> dict[str, Any]:

@@ -1,15 +1,15 @@
-"""Benchmark: which of the odometry's gyro features pay, each with and without, on unseen seeds.
+"""Benchmark: whether the odometry's gyro feature pays, with and without, on unseen seeds.
 
-The odometry has two gyro features (``/imu/data``): the heading blend
-(``matching.gyro_heading_weight``; with a drone profile the weight follows from its FC heading walk
-and gyro noise, :mod:`agent.profile.derive`) and the first sweep's yaw rate from the gyro with a
-fitted bias (``matching.first_sweep_gyro``). Both off is exactly what a drone without an IMU flies.
+The odometry's gyro feature (``/imu/data``) is the heading blend (``matching.gyro_heading_weight``;
+with a drone profile the weight follows from its FC heading walk and gyro noise,
+:mod:`agent.profile.derive`); off is exactly what a drone without an IMU flies. (A first-sweep
+yaw from the gyro was measured with it and did not pay: ``bench/results/gyro-features.md``.)
 
 For every scenario and seed a raw log is simulated once (``tam sim``'s writer, into a temporary
 folder) and run through ``tam process``'s pipeline (:func:`agent.offline.process.process_log`)
-four times, with the configuration the log's recorded profile implies
+twice, with the configuration the log's recorded profile implies
 (:func:`agent.offline.setup.log_setup`) and each feature switched off in turn: all on (that
-configuration as it is), heading blend off, first-sweep gyro off, both off. Per run:
+configuration as it is) and heading blend off. Per run:
 
 - APE RMSE of the corrected trajectory against the log's ground truth, associated as ``tam eval``
   does, with **no** alignment (the error an operator gets: the frame's own error included);
@@ -99,24 +99,14 @@ VARIANTS: dict[str, FcNoise] = {
 """Sensor sets: the simulator's own, and an FC whose heading walks 3× as fast with a gyro twice
 as noisy (the profile's derived blend weight 0.75 → 0.87)."""
 
-ALL_ON = "all on"
-BLEND_OFF = "heading blend off"
-FIRST_OFF = "first-sweep gyro off"
-BOTH_OFF = "both off (no IMU)"
+ALL_ON = "heading blend on"
+BLEND_OFF = "heading blend off (no IMU)"
 CONFIGS: dict[str, dict[str, Any]] = {
     ALL_ON: {},
     BLEND_OFF: {"matching": {"gyro_heading_weight": 0.0}},
-    FIRST_OFF: {"matching": {"first_sweep_gyro": False}},
-    BOTH_OFF: {"matching": {"gyro_heading_weight": 0.0, "first_sweep_gyro": False}},
 }
 """Overrides laid over the configuration the log's profile implies."""
-PAIRS: tuple[tuple[str, str, str], ...] = (
-    ("heading blend (first-sweep gyro on)", ALL_ON, BLEND_OFF),
-    ("heading blend (first-sweep gyro off)", FIRST_OFF, BOTH_OFF),
-    ("first-sweep gyro (blend on)", ALL_ON, FIRST_OFF),
-    ("first-sweep gyro (blend off)", BLEND_OFF, BOTH_OFF),
-    ("both features", ALL_ON, BOTH_OFF),
-)
+PAIRS: tuple[tuple[str, str, str], ...] = (("heading blend", ALL_ON, BLEND_OFF),)
 """(feature, on, off): each feature's paired effect with the other one on and off."""
 
 
@@ -456,11 +446,10 @@ def report(runs: list[Run], record: dict[str, Any]) -> str:
             "",
             f"{record['duration_s']:.0f} s flights, scenarios {', '.join(scenarios)}, seeds "
             f"{', '.join(map(str, seeds))} (a report set: no setting was tuned on them). Each "
-            "log simulated once and processed by `tam process`'s pipeline in four "
-            "configurations: the one the log's profile implies (all on), and with the heading "
-            "blend (`matching.gyro_heading_weight: 0`), the first-sweep gyro "
-            "(`matching.first_sweep_gyro: false`) or both off (what a drone without an IMU "
-            "flies). APE: no alignment, against the log's ground truth. Yaw: the frame's heading "
+            "log simulated once and processed by `tam process`'s pipeline in the configuration "
+            "the log's profile implies and with the heading blend off "
+            "(`matching.gyro_heading_weight: 0`, what a drone without an IMU flies). APE: no "
+            "alignment, against the log's ground truth. Yaw: the frame's heading "
             "error about odom z at the first sweep's knot, and its RMS from there on. Tags: an "
             f"exposure every {EXPOSURE_EVERY_S:g} s after {WARM_UP_S:g} s, camera pose against "
             "the simulator's, no alignment. CPU: median ms of one sweep's odometry.",

@@ -109,12 +109,6 @@ class MatchingConfig(_Section):
         description="sweeps after the second whose mean correction rate re-deskews the first "
         "(the sweeps up to then are redone against it; 1: the third sweep's rate)",
     )
-    first_sweep_gyro: bool = Field(
-        True,
-        description="when the log or the FC has /imu/data, the first sweep's yaw rate comes from "
-        "the gyro (its bias fitted to the sweeps after it), not from their mean rate: RO's "
-        "heading wanders within that second and the frame keeps it",
-    )
     gyro_heading_weight: float = Field(
         0.75,
         ge=0.0,

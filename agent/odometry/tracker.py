@@ -179,7 +179,7 @@ class LidarOdometry:
     config: TamConfig
     ro: PoseTrack = field(default_factory=PoseTrack)
     gyro: GyroTrack = field(default_factory=GyroTrack)
-    """The IMU's gyro, if there is one (:meth:`_gyro_yaw_rate`)."""
+    """The IMU's gyro, if there is one (the heading blend's)."""
     corrections: deque[SweepCorrection] = field(default_factory=deque)
     keep_all_corrections: bool = True
     cloud_voxel_m: float | None = None
@@ -230,12 +230,8 @@ class LidarOdometry:
 
     @property
     def wants_gyro(self) -> bool:
-        """Whether gyro samples are of use: throughout for the heading blend, else until the
-        first sweep's re-deskew."""
-        return self.heading.enabled or (
-            self.config.matching.first_sweep_gyro
-            and (not self.corrections or bool(self._bootstrap))
-        )
+        """Whether gyro samples are of use: for the heading blend."""
+        return self.heading.enabled
 
     def ready_for(self, sweep: Sweep) -> bool:
         """RO must cover the sweep's last beam before it can be processed."""
@@ -290,7 +286,6 @@ class LidarOdometry:
         ):
             logger.warning("the correction's rate after the first sweep is implausible: kept")
             return result
-        xi_first = self._gyro_yaw_rate(first_correction, [c for _, c in later], xi_first)
         C_initial, had_floor = self._C_initial, self._floor is not None
         self._reset()
         self._C_initial = C_initial
@@ -320,39 +315,6 @@ class LidarOdometry:
         if tilt < MIN_RELEVEL_DEG or tilt > cfg.max_tilt_deg:
             return None
         return leveling_correction(self._floor.normal, first.pivot)  # shortest arc: heading kept
-
-    def _gyro_yaw_rate(
-        self, first: SweepCorrection, later: list[SweepCorrection], xi_first: FloatArray
-    ) -> FloatArray:
-        """``xi_first`` with its yaw from the gyro (:mod:`agent.odometry.gyro`) when the IMU
-        covers the bootstrap: the rotation over the first half-sweep, less the bias that makes
-        the gyro agree with the corrected rotation from the second sweep's knot to the last
-        one. The rest of ``xi_first`` (the later sweeps' mean rate) is kept."""
-        if not self.config.matching.first_sweep_gyro or len(later) < 2:
-            return xi_first
-        a, b = later[0], later[-1]
-        if not self.gyro.covers(first.t0_ns, b.t1_ns):
-            return xi_first
-        R_a = (a.C_end @ self._ro_at(a.t1_ns)[0])[:3, :3]
-        R_b = (b.C_end @ self._ro_at(b.t1_ns)[0])[:3, :3]
-        bias = self.gyro.bias(R_a, R_b, a.t1_ns, b.t1_ns)
-        if bias is None:
-            logger.warning("the gyro disagrees with the odometry: first sweep's rate kept")
-            return xi_first
-        C0 = first.C_start[:3, :3]
-        R_knot = (
-            C0
-            @ self._ro_at(first.t0_ns)[0][:3, :3]
-            @ self.gyro.rotation(first.t0_ns, first.t1_ns, bias)
-        )
-        D = R_knot @ self._ro_at(first.t1_ns)[0][:3, :3].T @ C0.T
-        yaw = float(Rotation.from_matrix(D).as_rotvec()[2])
-        if abs(yaw - xi_first[2]) > 3 * self.config.matching.prior_sigma_rad:
-            logger.warning("the gyro's yaw over the first sweep is implausible: not used")
-            return xi_first
-        out = xi_first.copy()
-        out[2] = yaw
-        return out
 
     def _reset(self) -> None:
         """Back to the state before the first sweep (RO kept)."""

@@ -1,5 +1,6 @@
 """The agent's zero angle: persisted across restarts, validated, applied live to the sweeps,
-recorded in the onboard raw log, previewed and estimated on command."""
+recorded in the onboard raw log, previewed and estimated on command; the calibration
+manoeuvre's progress as it is flown, and the estimate over it."""
 
 from __future__ import annotations
 
@@ -7,20 +8,27 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from agent.calibration import MANOEUVRE, FcBiasPrior, estimate_zero_angle
+from agent.calibration.manoeuvre import LEGS_PER_DIRECTION, MAX_HISTORY_S
 from agent.calibration.wall import fit_wall
 from agent.lidar.geometry import beam_angles_rad, points_base
 from agent.live.calibration import AgentCalibration, preview_json
 from agent.live.commands import CommandError
 from agent.live.pipeline import LivePipeline, SweepSnapshot
 from agent.live.recorder import OnboardRecorder
+from agent.live.sim_source import FOREVER_S
 from agent.odometry.config import TamConfig
 from agent.rawlog import RawLogReader
+from agent.sim.flight_controller import FcNoise
 from agent.sim.runner import event_message, scenario_by_name
+from agent.sim.samples import FcSample, SimEvent
 from agent.sim.simulator import HangarSimulator
 from shared import conversions as conv
 from shared.topics import TOPIC_TF_STATIC
@@ -30,6 +38,9 @@ WAIT_S = 60.0
 SQUARE_STATIC = dataclasses.replace(scenario_by_name("static"), heading_sigma_rad=0.0)
 """The hover exactly square to the wall: these tests check how a zero angle is applied, not
 how square a pilot holds the nose."""
+MANOEUVRE_ESTIMATE_S = 18.0
+"""Seconds of the manoeuvre an estimate is run over in the tests: enough sweeps that move (a
+window that spans a reversal does not) for the motion method to answer."""
 
 
 def _set(cal: AgentCalibration, **body: object) -> dict[str, object]:
@@ -173,3 +184,166 @@ def test_estimate_command_runs_over_the_last_seconds(tmp_path: Path) -> None:
     assert job["state"] == "done", job
     assert abs(job["result"]["zero_angle_rad"] - sim.true_zero_angle_rad) < math.radians(0.1)
     assert cal.zero_angle_rad == 0.0  # an estimate is not applied by itself
+
+
+# -- the calibration manoeuvre -----------------------------------------------------------------
+
+CALIBRATION = scenario_by_name("calibration")
+NOMINAL_FC = FcNoise()
+SIM_FC_PRIOR = FcBiasPrior(NOMINAL_FC.velocity_bias_m_s, NOMINAL_FC.velocity_bias_time_constant_s)
+"""What the simulated drone's profile says of its FC."""
+
+
+def _progress(cal: AgentCalibration, payload: bytes | None = None) -> dict[str, Any]:
+    reply: dict[str, Any] = json.loads(cal.handle_manoeuvre(payload))
+    return reply
+
+
+def _flying_agent(seed: int, fc_prior: FcBiasPrior | None = SIM_FC_PRIOR) -> tuple[
+    AgentCalibration, HangarSimulator, Iterator[SimEvent]
+]:  # fmt: skip
+    sim = HangarSimulator(CALIBRATION, seed)
+    cal = AgentCalibration("d1", sim.true_zero_angle_rad, "simulator", None,
+                           fc_prior=fc_prior, T_base_mount=sim.T_base_laser_mount)  # fmt: skip
+    cal.ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
+    return cal, sim, iter(sim.events(FOREVER_S, include_scans=False))
+
+
+def _fly_until(cal: AgentCalibration, sim: HangarSimulator, events: Iterator[SimEvent],
+               t_s: float) -> None:  # fmt: skip
+    for event in events:
+        if isinstance(event, FcSample):
+            cal.ring.add(*event_message(event))
+        if sim.to_s(event.stamp_ns) >= t_s:
+            return
+
+
+def test_the_manoeuvre_progress_rises_as_the_legs_are_flown() -> None:
+    """The simulator's calibration flight fed to the agent as its sensors deliver it: legs along
+    the nose counted first, then across, the bar rising to done; a new start begins afresh."""
+    cal, sim, events = _flying_agent(seed=4)
+    idle = _progress(cal)
+    assert idle["started_ns"] is None and idle["fraction"] == 0.0 and not idle["done"]
+    assert idle["predicted_sigma_rad"] is None and "no motion yet" in idle["message"]
+    assert idle["instructions"] == MANOEUVRE
+    assert idle["legs_per_direction"] == LEGS_PER_DIRECTION
+    assert idle["target_sigma_rad"] == pytest.approx(math.radians(0.05))
+
+    _fly_until(cal, sim, events, 1.0)
+    started = _progress(cal, b'{"action": "start"}')
+    assert started["started_ns"] == cal.ring.newest_ns  # "now" in the sensors' clock
+    assert started["seconds"] == 0.0 and started["fraction"] == 0.0
+
+    seen: list[dict[str, Any]] = []
+    for t_s in (12.0, 24.0, 40.0, 56.0, 76.0):
+        _fly_until(cal, sim, events, t_s)
+        seen.append(_progress(cal))
+    early, along_done, late = seen[0], seen[1], seen[-1]
+    assert 3 <= early["along_legs"] <= 6 and early["across_legs"] == 0  # a leg every 2 s
+    assert "along the nose" in early["message"] and early["fraction"] < 0.25
+    assert early["seconds"] == pytest.approx(11.0, abs=0.05)
+    assert along_done["along_legs"] >= 10
+    assert seen[2]["along_legs"] >= LEGS_PER_DIRECTION and seen[2]["across_legs"] >= 1
+    assert "across it" in seen[2]["message"] and not seen[2]["done"]
+    fractions = [p["fraction"] for p in seen]
+    assert fractions == sorted(fractions) and fractions[0] > 0.0
+    assert late["done"] and late["fraction"] == 1.0 and "complete" in late["message"]
+    assert late["across_legs"] >= LEGS_PER_DIRECTION
+    assert late["predicted_sigma_rad"] <= late["target_sigma_rad"]
+    assert all(p["started_ns"] == started["started_ns"] for p in seen)
+
+    again = _progress(cal, b'{"action": "start"}')  # a new start forgets the legs flown
+    assert again["started_ns"] > started["started_ns"]
+    assert again["along_legs"] == again["across_legs"] == 0 and again["fraction"] == 0.0
+    _fly_until(cal, sim, events, 88.0)  # the loop begins again along the nose
+    assert 0 < _progress(cal)["fraction"] < late["fraction"]
+
+
+def test_never_started_shows_the_last_two_minutes() -> None:
+    cal, sim, events = _flying_agent(seed=5)
+    _fly_until(cal, sim, events, 75.0)
+    progress = _progress(cal)
+    assert progress["started_ns"] is None and progress["done"]
+    assert progress["seconds"] == pytest.approx(75.0, abs=0.05)
+    _fly_until(cal, sim, events, 130.0)
+    assert _progress(cal)["seconds"] == pytest.approx(MAX_HISTORY_S)
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [b"not json", b"\xff", b"[1]", b"{}", b'{"action": "stop"}', b'{"action": 1}',
+     b'{"action": "start", "seconds": 10}'],
+)  # fmt: skip
+def test_bad_manoeuvre_payloads_are_refused(payload: bytes) -> None:
+    cal, sim, events = _flying_agent(seed=6)
+    _fly_until(cal, sim, events, 3.0)
+    with pytest.raises(CommandError, match=r"^invalid: "):
+        cal.handle_manoeuvre(payload)
+    assert cal.manoeuvre.started_ns is None
+
+
+@pytest.mark.parametrize(
+    ("payload", "refusal"),
+    [
+        (b'{"method": "motion", "manoeuvre": true}', r"^conflict: no manoeuvre started"),
+        (b'{"method": "motion", "manoeuvre": "yes"}', r"^invalid: manoeuvre"),
+        (b'{"method": "motion", "manoeuvre": true, "seconds": 10}', r"^invalid: .*not both"),
+        (b'{"method": "motion", "span": 10}', r"^invalid: unknown field"),
+    ],
+)
+def test_bad_manoeuvre_estimates_are_refused(payload: bytes, refusal: str) -> None:
+    cal, sim, events = _flying_agent(seed=6)
+    _fly_until(cal, sim, events, 8.0)
+    with pytest.raises(CommandError, match=refusal):
+        cal.handle_estimate(payload)
+    assert json.loads(cal.handle_estimate(None))["state"] == "idle"
+
+
+def test_a_manoeuvre_estimate_needs_some_flight_since_the_start() -> None:
+    cal, sim, events = _flying_agent(seed=6)
+    _fly_until(cal, sim, events, 8.0)
+    cal.handle_manoeuvre(b'{"action": "start"}')
+    _fly_until(cal, sim, events, 10.0)
+    with pytest.raises(CommandError, match=r"^unavailable: only 2\.0 s flown"):
+        cal.handle_estimate(b'{"method": "motion", "manoeuvre": true}')
+
+
+def _wait_job(cal: AgentCalibration) -> dict[str, Any]:
+    deadline = time.monotonic() + 4 * WAIT_S
+    job: dict[str, Any] = json.loads(cal.handle_estimate(None))
+    while job["state"] == "running" and time.monotonic() < deadline:
+        time.sleep(0.2)
+        job = json.loads(cal.handle_estimate(None))
+    assert job["state"] == "done", job
+    return job
+
+
+def test_the_estimate_runs_over_the_manoeuvre_with_the_agents_settings() -> None:
+    """The job estimates over exactly the data since the start, in the estimator process, with
+    the agent's odometry configuration and the profile's FC figures — not the defaults."""
+    config = TamConfig.model_validate({"mapping": {"keyframe_spacing_m": 3.0}})
+    prior = SIM_FC_PRIOR
+    assert prior != FcBiasPrior()
+    sim = HangarSimulator(CALIBRATION, seed=7)
+    cal = AgentCalibration("d1", sim.true_zero_angle_rad, "simulator", None,
+                           config=config, fc_prior=prior)  # fmt: skip
+    cal.ring.add(TOPIC_TF_STATIC, conv.tf_static_msg(sim.start_ns, sim.T_base_laser_mount))
+    for event in sim.events(MANOEUVRE_ESTIMATE_S + 2.0):
+        cal.ring.add(*event_message(event))
+        if cal.manoeuvre.started_ns is None and sim.to_s(event.stamp_ns) >= 1.0:
+            cal.handle_manoeuvre(b'{"action": "start"}')
+    started = cal.manoeuvre.started_ns
+    assert started is not None
+    job = json.loads(cal.handle_estimate(b'{"method": "motion", "manoeuvre": true}'))
+    assert job["manoeuvre_started_ns"] == started
+    assert job["seconds"] == pytest.approx(MANOEUVRE_ESTIMATE_S + 1.0, abs=0.05)
+    result = _wait_job(cal)["result"]
+    assert result["span_start_ns"] >= started
+
+    data = cal.ring.data_since(started, sim.true_zero_angle_rad)
+    assert int(data.ro.stamps_ns[0]) >= started
+    same = estimate_zero_angle(data, "motion", config=config, fc_prior=prior)
+    default = estimate_zero_angle(data, "motion")
+    assert result["zero_angle_rad"] == same.zero_angle_rad
+    assert result["sigma_rad"] == same.sigma_rad
+    assert (default.zero_angle_rad, default.sigma_rad) != (same.zero_angle_rad, same.sigma_rad)

@@ -1,22 +1,26 @@
 """The rotation between two displacement series about the spin axis, with the FC's bias measured.
 
-Per window k (body frame at the window's start, horizontal components, metres):
+Per window k (the LiDAR's body frame at the window's start, horizontal components, metres):
 
-    d_fc_k = R(ε) d_lidar_k + G_k b̄_k + w_k + (u_k+1 − u_k)
+    d_fc_k = R(ε) d_lidar_k + λ·a_k + G_k b̄_k + w_k + (u_k+1 − u_k)
 
-``G_k`` (2×2, seconds) is ∫ R(t_k)ᵀ R(t) dt over the window: how a body-frame velocity bias adds
-up while the body turns; b̄_k is the bias averaged over the window, b(t) an Ornstein–Uhlenbeck
-process per horizontal axis (stationary σ_b, correlation time τ). w is white (σ_w: the FC's
-velocity noise integrated over a window), u white in position (σ_p: the LiDAR odometry's pose
-noise, which enters two neighbouring windows with opposite signs). For given noise levels the
-generalised least-squares ε and its standard error are exact for this model. The levels are not
-assumed: σ_w is profiled, and (σ_b/σ_w, σ_p/σ_w, τ) run over a log-spaced grid weighted by their
-restricted (REML) likelihood — ε integrated out, so a bias that reads like a rotation is not
-mistaken for a small one — times a broad prior on σ_b and τ
-(:class:`~agent.calibration.fc_prior.FcBiasPrior`). ε and σ are the posterior mean and standard
-deviation over that grid: σ grows when the data cannot tell a rotation from a bias (an orbit that
-keeps the same body-frame direction of travel), and shrinks when the flight separates them
-(reversals, which flip the rotation's signature but not the bias's).
+``G_k`` (2×3, seconds) is ∫ R(t_k)ᵀ P R(t) dt over the window (P: onto the horizontal): how a
+body-frame velocity bias adds up while the body turns and tilts; b̄_k is the bias averaged over
+the window, b(t) an Ornstein–Uhlenbeck process per axis (stationary σ_b, correlation time τ) on
+top of a part that stays put for the flight. λ is the FC's clock lag (s), ``a_k`` how the FC's
+displacement changes per second of lag (the velocity change over the window): a real FC's
+latency, and a forward-Euler integration's half step. w is white (σ_w: the FC's velocity noise
+integrated over a window), u white in position (σ_p: the LiDAR odometry's pose noise, which
+enters two neighbouring windows with opposite signs).
+
+For given noise levels the generalised least-squares (ε, λ) and ε's standard error are exact
+for this model. The levels are not assumed: σ_w is profiled, and (σ_b/σ_w, σ_p/σ_w, τ) run over
+a log-spaced grid weighted by their restricted (REML) likelihood — ε and λ integrated out, so a
+bias that reads like a rotation is not mistaken for a small one — times a broad prior on σ_b and
+τ (:class:`~agent.calibration.fc_prior.FcBiasPrior`). ε and σ are the posterior mean and
+standard deviation over that grid: σ grows when the data cannot tell a rotation from a bias (an
+orbit that keeps the same body-frame direction of travel), and shrinks when the flight separates
+them (brisk reversals, which flip the rotation's signature but not the bias's).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ TIME_GRID_FACTORS = tuple(2.0**k for k in range(-3, 4))
 BIAS_RATIO_GRID = np.logspace(-1.5, 3.5, 41)
 """σ_b·(1 s)/σ_w tried: from a bias far below the white noise (an RTK-grade FC) to a few
 thousand times above it (a drifting optical flow against a clean IMU-grade velocity noise)."""
-POSITION_RATIO_GRID = (0.0, 0.3, 0.6, 1.0, 1.7, 3.0)
+POSITION_RATIO_GRID = (0.0, 0.35, 0.7, 1.4, 2.8)
 """σ_p/σ_w tried: from no pose noise to a LiDAR odometry three times noisier than the FC's
 velocity noise over a window."""
 STEADY_SHARE = 1.0
@@ -47,7 +51,10 @@ flow sensor's scale error on one floor, a misaligned IMU, a draught. An OU proce
 let 60 s of data average the bias's level out, which an orbit — always flying the same way in
 the body frame, where a steady bias and a zero-angle error look alike — cannot."""
 LINEARISATION_PASSES = 3
-"""Gauss–Newton passes in ε (the model is linear in ε to 1e-6 for ε below a few degrees)."""
+"""Gauss–Newton passes in ε at most (the model is linear in ε to 1e-6 for ε below a few
+degrees)."""
+LINEARISED_RAD = 1e-8
+"""A pass that moves ε less than this (≈ 6e-7°) ends the iteration."""
 MIN_WHITE_M = 1e-5
 """Floor of the white noise σ_w (m): below any real sensor, keeps the algebra finite."""
 
@@ -136,29 +143,35 @@ def _log_prior(bias_sigma_m_s: FloatArray, time_s: float, prior: FcBiasPrior) ->
     return np.asarray(-0.5 * (a**2 + b**2))
 
 
-def _grid_rows(
-    y: FloatArray,
-    X: FloatArray,
-    K_bias: FloatArray,
-    A: FloatArray,
-    time_s: float,
-    prior: FcBiasPrior,
-) -> FloatArray:
-    """Per σ_b/σ_w of the grid, for C = σ_w²(A + ρ K_bias) and fixed effects X (n, p) whose
-    first column is ε's: log posterior (REML), ε step, its variance, σ_b, τ, σ_w."""
-    n, p = X.shape
+@dataclass(frozen=True, slots=True)
+class _Cell:
+    """One (σ_p/σ_w, τ) of the grid: the whitening W (C/σ_w² = A + ρK ↦ diag(1 + ρλ) after W)."""
+
+    whiten: FloatArray
+    lam: FloatArray
+    logdet_A: float
+    time_s: float
+    pose_ratio: float
+
+
+def _cell(K_bias: FloatArray, A: FloatArray, time_s: float, pose_ratio: float) -> _Cell:
     L = np.linalg.cholesky(A)
-    logdet_A = 2.0 * float(np.sum(np.log(np.diag(L))))
-    Li_K = scipy.linalg.solve_triangular(L, K_bias, lower=True)
-    K_hat = scipy.linalg.solve_triangular(L, Li_K.T, lower=True)
+    Li = scipy.linalg.solve_triangular(L, np.eye(L.shape[0]), lower=True)
+    K_hat = Li @ K_bias @ Li.T
     lam, Q = np.linalg.eigh(0.5 * (K_hat + K_hat.T))
-    lam = np.clip(lam, 0.0, None)
-    y_t = Q.T @ scipy.linalg.solve_triangular(L, y, lower=True)
-    X_t = Q.T @ scipy.linalg.solve_triangular(L, X, lower=True)
+    logdet_A = 2.0 * float(np.sum(np.log(np.diag(L))))
+    return _Cell(Q.T @ Li, np.clip(lam, 0.0, None), logdet_A, time_s, pose_ratio)
+
+
+def _grid_rows(y: FloatArray, X: FloatArray, cell: _Cell, prior: FcBiasPrior) -> FloatArray:
+    """Per σ_b/σ_w of the grid, for C = σ_w²(A + ρ K_bias) and fixed effects X (n, p) whose
+    first column is ε's: log posterior (REML), ε step, its variance, σ_b, τ, σ_w, σ_p."""
+    n, p = X.shape
+    y_t, X_t = cell.whiten @ y, cell.whiten @ X
     rho = BIAS_RATIO_GRID[:, None] ** 2
-    inv_d = 1.0 / (1.0 + rho * lam[None, :])  # eigenvalues of σ_w² C⁻¹ in the whitened basis
-    info1 = np.einsum("ri,ia,ib->rab", inv_d, X_t, X_t)
-    cross = np.einsum("ri,ia,i->ra", inv_d, X_t, y_t)
+    inv_d = 1.0 / (1.0 + rho * cell.lam[None, :])  # eigenvalues of σ_w² C⁻¹, whitened
+    info1 = (inv_d @ (X_t[:, :, None] * X_t[:, None, :]).reshape(n, p * p)).reshape(-1, p, p)
+    cross = inv_d @ (X_t * y_t[:, None])
     cov1 = np.linalg.inv(info1)
     beta = np.einsum("rab,rb->ra", cov1, cross)
     rss1 = inv_d @ y_t**2 - np.einsum("ra,ra->r", beta, cross)
@@ -166,18 +179,20 @@ def _grid_rows(
     loglik = -0.5 * (
         (n - p) * np.log(white2)
         - np.sum(np.log(inv_d), axis=1)
-        + logdet_A
+        + cell.logdet_A
         + np.linalg.slogdet(info1)[1]
     )
     bias_sigma = np.sqrt(rho[:, 0] * white2)
+    white = np.sqrt(white2)
     return np.stack(
         [
-            loglik + _log_prior(bias_sigma, time_s, prior),
+            loglik + _log_prior(bias_sigma, cell.time_s, prior),
             beta[:, 0],
             white2 * cov1[:, 0, 0],
             bias_sigma,
-            np.full_like(bias_sigma, time_s),
-            np.sqrt(white2),
+            np.full_like(bias_sigma, cell.time_s),
+            white,
+            white * cell.pose_ratio,
         ],
         axis=1,
     )
@@ -197,22 +212,21 @@ def fit_rotation(windows: Windows, prior: FcBiasPrior | None = None) -> Rotation
     K_pose = pose_covariance(windows)
     eye = np.eye(K_pose.shape[0])
     K_bias = {f: bias_covariance(windows, prior.time_s * f) for f in TIME_GRID_FACTORS}
+    cells = [
+        _cell(K_bias[f], eye + p**2 * K_pose, prior.time_s * f, p)
+        for p in POSITION_RATIO_GRID
+        for f in TIME_GRID_FACTORS
+    ]
     eps_c = 0.0
     for _ in range(LINEARISATION_PASSES):
         y, X = _design(windows, eps_c)
-        rows, pose_ratio = [], []
-        for p in POSITION_RATIO_GRID:
-            A = eye + p**2 * K_pose
-            for f in TIME_GRID_FACTORS:
-                rows.append(_grid_rows(y, X, K_bias[f], A, prior.time_s * f, prior))
-                pose_ratio.append(np.full(BIAS_RATIO_GRID.size, p))
-        grid = np.concatenate(rows)
+        grid = np.concatenate([_grid_rows(y, X, cell, prior) for cell in cells])
         w = np.exp(grid[:, 0] - grid[:, 0].max())
         w /= w.sum()
         step = float(w @ grid[:, 1])
         var = float(w @ (grid[:, 2] + (grid[:, 1] - step) ** 2))
         eps_c += step
-        if abs(step) < 1e-10:
+        if abs(step) < LINEARISED_RAD:
             break
     return RotationFit(
         epsilon_rad=eps_c,
@@ -220,7 +234,7 @@ def fit_rotation(windows: Windows, prior: FcBiasPrior | None = None) -> Rotation
         bias_sigma_m_s=float(w @ grid[:, 3]),
         bias_time_s=float(w @ grid[:, 4]),
         white_m=float(w @ grid[:, 5]),
-        pose_m=float(w @ (grid[:, 5] * np.concatenate(pose_ratio))),
+        pose_m=float(w @ grid[:, 6]),
     )
 
 

@@ -25,7 +25,13 @@ import numpy.typing as npt
 from agent.calibration.errors import CalibrationError
 from agent.calibration.fc_prior import FcBiasPrior
 from agent.calibration.hand_eye import rotation_sigma
-from agent.calibration.windows import pose_windows, track, window_edges
+from agent.calibration.windows import (
+    MIN_MOVING_WINDOWS,
+    MIN_WINDOW_MOTION_M,
+    pose_windows,
+    track,
+    window_edges,
+)
 from agent.offline.log_data import PoseSeries
 from shared.timeutil import NS_PER_S
 
@@ -34,9 +40,10 @@ FloatArray = npt.NDArray[np.float64]
 LEGS_PER_DIRECTION = 16
 """Legs along the nose, then as many across it (the simulator's ``calibration`` scenario)."""
 MANOEUVRE = (
-    "Hold the heading, in open space with structure in view. Fly 3 m legs back and forth along "
-    f"the nose, reversing briskly every 2 s (about 3 m/s², 3 m/s), {LEGS_PER_DIRECTION} legs; "
-    f"then {LEGS_PER_DIRECTION} the same way across the nose. About 70 s."
+    "Hold the heading, in open space with structure in view. Fly 4 m legs back and forth "
+    "along the nose, stopping and reversing briskly every 2 s (up to 4.5 m/s², 25° of tilt, "
+    f"3.7 m/s at mid-leg), {LEGS_PER_DIRECTION} legs; then {LEGS_PER_DIRECTION} the same way "
+    "across the nose. About 70 s."
 )
 """What to fly, for the operator's page."""
 TARGET_SIGMA_RAD = math.radians(0.05)
@@ -44,7 +51,7 @@ TARGET_SIGMA_RAD = math.radians(0.05)
 MAX_HISTORY_S = 120.0
 """Only the last two minutes of poses are looked at (the manoeuvre takes about 70 s)."""
 MIN_LEG_M = 1.5
-"""A leg counts when the drone went at least this far one way (half the 3 m asked for)."""
+"""A leg counts when the drone went at least this far one way (under half the 4 m asked for)."""
 LEG_SAMPLE_S = 0.1
 """Poses are resampled at 10 Hz to find the legs (a leg takes 2 s)."""
 MOVING_M_S = 0.3
@@ -52,11 +59,11 @@ MOVING_M_S = 0.3
 AXIS_DOMINANCE = 2.0
 """A sample belongs to the along (across) legs when its speed along (across) the nose is at
 least twice the other component."""
-PREDICTED_WHITE_M = 0.002
-PREDICTED_POSE_M = 0.001
+PREDICTED_WHITE_M = 0.003
+PREDICTED_POSE_M = 0.0015
 """White noise per window (the FC's velocity noise over 1 s) and the LiDAR odometry's pose
-noise that the prediction assumes (m): the levels the motion estimator measured, as posterior
-means, on the calibration benchmark's tuning flights."""
+noise that the prediction assumes (m): the levels the motion estimator measured (posterior
+means 2–4 mm and 1–2 mm) on the calibration benchmark's tuning flights."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,12 +100,16 @@ class ManoeuvreProgress:
             return f"manoeuvre complete ({sigma}): land or hover, then estimate"
         todo = []
         if self.along_missing:
-            todo.append(f"{self.along_missing} legs along the nose")
+            todo.append(f"{_legs(self.along_missing)} along the nose")
         if self.across_missing:
-            todo.append(f"{self.across_missing} legs across it")
+            todo.append(f"{_legs(self.across_missing)} across it")
         if not todo:
             todo.append("more brisk reversals")
         return f"{round(100 * self.fraction)} % ({sigma}): fly {' and '.join(todo)}"
+
+
+def _legs(n: int) -> str:
+    return f"{n} leg" if n == 1 else f"{n} legs"
 
 
 def count_legs(fc: PoseSeries) -> tuple[int, int]:
@@ -132,6 +143,30 @@ def count_legs(fc: PoseSeries) -> tuple[int, int]:
     return int(np.sum(np.abs(legs) == 1)), int(np.sum(np.abs(legs) == 2))
 
 
+def predicted_sigma(
+    fc: PoseSeries, prior: FcBiasPrior, origin_base: FloatArray | None = None
+) -> float:
+    """The σ (rad) the motion estimate would reach on the FC poses ``fc`` with the FC's bias at
+    the prior's level; infinite until the drone has moved in enough windows for the motion
+    method to answer at all."""
+    if len(fc) < 2:
+        return math.inf
+    edges = window_edges(int(fc.stamps_ns[0]), int(fc.stamps_ns[-1]))
+    if edges.size < MIN_MOVING_WINDOWS + 1:
+        return math.inf
+    windows = pose_windows(fc, np.zeros(3) if origin_base is None else origin_base, edges)
+    moving = np.linalg.norm(windows.d_fc, axis=1) >= MIN_WINDOW_MOTION_M
+    if int(moving.sum()) < MIN_MOVING_WINDOWS:
+        return math.inf
+    return rotation_sigma(
+        windows,
+        bias_sigma_m_s=prior.sigma_m_s,
+        bias_time_s=prior.time_s,
+        white_m=PREDICTED_WHITE_M,
+        pose_m=PREDICTED_POSE_M,
+    )
+
+
 def manoeuvre_progress(
     fc: PoseSeries,
     *,
@@ -145,27 +180,14 @@ def manoeuvre_progress(
     prior = fc_prior or FcBiasPrior()
     if len(fc) and np.any(np.diff(fc.stamps_ns) <= 0):
         raise CalibrationError("FC poses must have increasing stamps")
-    if len(fc) >= 2:
+    if len(fc):
         start = int(fc.stamps_ns[-1]) - round(MAX_HISTORY_S * NS_PER_S)
         first = max(0, int(np.searchsorted(fc.stamps_ns, start)) - 1)
         fc = PoseSeries(fc.stamps_ns[first:], fc.T[first:])
     along, across = count_legs(fc)
-    sigma = math.inf
-    if len(fc) >= 2:
-        edges = window_edges(max(int(fc.stamps_ns[0]), start), int(fc.stamps_ns[-1]))
-        if edges.size >= 3:
-            origin = np.zeros(3) if T_base_mount is None else np.asarray(T_base_mount)[:3, 3]
-            windows = pose_windows(fc, origin, edges)
-            sigma = rotation_sigma(
-                windows,
-                bias_sigma_m_s=prior.sigma_m_s,
-                bias_time_s=prior.time_s,
-                white_m=PREDICTED_WHITE_M,
-                pose_m=PREDICTED_POSE_M,
-            )
+    origin = None if T_base_mount is None else np.asarray(T_base_mount)[:3, 3]
+    sigma = predicted_sigma(fc, prior, origin)
     info_fraction = 0.0 if not math.isfinite(sigma) else (TARGET_SIGMA_RAD / sigma) ** 2
-    legs_fraction = (min(along, LEGS_PER_DIRECTION) + min(across, LEGS_PER_DIRECTION)) / (
-        2 * LEGS_PER_DIRECTION
-    )
-    fraction = float(min(1.0, info_fraction, legs_fraction))
+    legs_done = min(along, LEGS_PER_DIRECTION) + min(across, LEGS_PER_DIRECTION)
+    fraction = float(min(1.0, info_fraction, legs_done / (2 * LEGS_PER_DIRECTION)))
     return ManoeuvreProgress(sigma, along, across, fraction)

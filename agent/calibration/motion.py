@@ -29,7 +29,7 @@ from agent.calibration.errors import CalibrationError, Unobservable
 from agent.calibration.fc_prior import FcBiasPrior
 from agent.calibration.hand_eye import RotationFit, fit_rotation
 from agent.calibration.result import ZeroAngleEstimate, wrap_angle
-from agent.calibration.windows import pose_windows, track
+from agent.calibration.windows import MIN_MOVING_WINDOWS, MIN_WINDOW_MOTION_M, pose_windows, track
 from agent.odometry.config import TamConfig
 from agent.offline.log_data import RawLogData
 from agent.offline.process import ProcessResult, process_log
@@ -40,17 +40,23 @@ logger = logging.getLogger(__name__)
 METHOD = "motion"
 SETTLE_S = 2.0
 """Windows before the odometry's first corrections are left out."""
-MIN_WINDOW_MOTION_M = 0.2
-"""A window counts as moving when the drone went at least this far horizontally."""
-MIN_MOVING_WINDOWS = 10
 MAX_SIGMA_RAD = math.radians(2.0)
 """Refuse an answer less certain than this: coarser than setting the zero angle by eye from the
 calibration page's preview."""
 MAX_EVALUATIONS = 12
-"""Odometry runs at most: from 15° off the truth ≈ 5 to bracket it, ≈ 4 to close in."""
+"""Odometry runs at most after any scan: ≈ 2 to bracket the root from a tracked start, ≈ 4 to
+close in."""
 EXPANSION = 2.0
 """Before the mismatch changes sign, a step that did not halve it is followed by one at least
 this many times longer."""
+TRACKING_WHITE_M = 0.01
+"""The odometry tracks a trial zero angle when the FC's and its displacements differ, beyond the
+FC's bias and the clock lag, by less than this per sweep (white misfit): within a degree or two
+of the truth it is millimetres, with a zero angle many degrees off several centimetres."""
+SCAN_STEP_RAD = math.radians(5.0)
+SCAN_RANGE_RAD = math.radians(30.0)
+"""A start the odometry does not track is searched from in 5° steps out to ±30°: from a few
+degrees off the truth, the mismatch's sign leads the rest of the way."""
 INITIAL_SLOPE = 1.0
 """dε/dz: a wrong zero angle turns the whole sweep, so the odometry's motion turns with it;
 refined by secant."""
@@ -117,20 +123,42 @@ def _describe(he: HandEye) -> str:
     return (
         f"motion: trial zero angle {trial:.4f}° → mismatch {eps:.4f}° ± "
         f"{math.degrees(f.sigma_rad):.4f}° (FC bias {100 * f.bias_sigma_m_s:.1f} cm/s over "
-        f"{f.bias_time_s:.0f} s, white {1000 * f.white_m:.1f} mm)"
+        f"{f.bias_time_s:.0f} s, white {1000 * f.white_m:.1f} mm, pose {1000 * f.pose_m:.1f} mm)"
     )
+
+
+def _scan(evaluate: Callable[[float], HandEye], z0: float, he0: HandEye) -> tuple[float, HandEye]:
+    """Trial zero angles every :data:`SCAN_STEP_RAD` out to :data:`SCAN_RANGE_RAD` either side of
+    ``z0``, nearest first; the one whose sweeps the odometry tracks best (least white misfit),
+    stopping at the first it tracks."""
+    best = (z0, he0)
+    steps = round(SCAN_RANGE_RAD / SCAN_STEP_RAD)
+    for k in range(1, steps + 1):
+        for sign in (1.0, -1.0):
+            z = z0 + sign * k * SCAN_STEP_RAD
+            he = evaluate(z)
+            if he.fit.white_m < best[1].fit.white_m:
+                best = (z, he)
+            if he.fit.white_m <= TRACKING_WHITE_M:
+                return best
+    return best
 
 
 def _search(evaluate: Callable[[float], HandEye], z0: float) -> tuple[float, HandEye, float]:
     """The trial zero angle where ε = 0, the evaluation nearest it and dε/dz there.
 
-    Secant steps; far from the truth the odometry half follows the FC (a sweep turned by many
+    When the odometry does not track the sweeps at ``z0`` (a misfit above
+    :data:`TRACKING_WHITE_M`: its motion then follows the FC's and ε reads ≈ 0 wherever it is)
+    :func:`_scan` looks for a trial zero angle it tracks first. Then secant steps; far from the
+    truth the odometry half follows the FC (a sweep turned by many
     degrees does not fit the map built from the sweeps before it), so |ε| understates the error
     and flattens: a step that did not halve |ε| is followed by one at least twice as long, until
     ε changes sign. Inside the bracket a secant step that would leave it is replaced by regula
     falsi, and by bisection when the same side moved twice in a row.
     """
     z, he = z0, evaluate(z0)
+    if he.fit.white_m > TRACKING_WHITE_M:
+        z, he = _scan(evaluate, z0, he)
     slope = INITIAL_SLOPE
     below: tuple[float, float] | None = None  # (z, ε) nearest the root with ε < 0
     above: tuple[float, float] | None = None

@@ -29,6 +29,10 @@ interval at which the LiDAR odometry corrects the FC's pose."""
 GAIN_SAMPLES_PER_WINDOW = 10
 """Attitude samples per window for the bias gain ∫ R(t₀)ᵀ P R(t) dt: at the 40°/s yaw-rate
 limit of the scenarios the midpoint rule errs by < 0.1 %."""
+MIN_WINDOW_MOTION_M = 0.2
+"""A window counts as moving when the drone went at least this far horizontally."""
+MIN_MOVING_WINDOWS = 10
+"""Fewer moving windows than this tell nothing about the zero angle (the motion method refuses)."""
 LAG_STEP_NS = 10_000_000
 """Time shift (10 ms, one FC sample) of the finite difference ∂d_fc/∂(FC clock offset)."""
 _HORIZONTAL = np.diag([1.0, 1.0, 0.0])

@@ -54,15 +54,16 @@ stand and its stairs, a tool cart, the wing's leading edge, the side wall's colu
 frame are all within 15 m, so the LiDAR odometry is well constrained in every direction."""
 CALIBRATION_HEADING_RAD = float(np.pi / 2.0)
 """Nose towards the fuselage (+y), held for the whole manoeuvre."""
-CALIBRATION_LEG_M = 3.5
+CALIBRATION_LEG_M = 4.0
 CALIBRATION_LEG_S = 2.0
-"""Each leg rest to rest in 2 s, accelerating then braking at 4·L/T² = 3.5 m/s² (≈ 20° tilt;
-ArduPilot Loiter allows 5 m/s², PX4 position mode needs MPC_ACC_HOR ≥ 3.5) and peaking at
-3.5 m/s: the zero angle shows in how the FC's and the LiDAR's displacements differ *across* each
-leg, with a sign that flips at each reversal, while the FC's velocity bias does not flip. The
-bias wanders, so what separates the two is how hard the drone reverses — the information grows
-with the squared acceleration over the bias's diffusion — not the distance flown: with an FC
-four times the simulator's default this is what brings 2σ under 0.1° in about a minute."""
+"""Each leg rest to rest in 2 s, accelerating then braking at up to 4.5 m/s² (25° of tilt:
+ArduPilot Loiter allows 5 m/s², PX4 position mode needs MPC_ACC_HOR raised to 4.5) and peaking
+near 3.7 m/s at mid-leg. The zero angle shows in how the FC's and the LiDAR's displacements
+differ *across* each leg, with a sign that flips at each reversal, while the FC's velocity bias
+does not flip. The bias wanders, so what separates the two is how hard the drone reverses — the
+information grows with the squared acceleration over the bias's diffusion — not the distance
+flown: with an FC four times the simulator's default this is what brings 2σ under 0.1° in
+about a minute."""
 CALIBRATION_LEGS = 16
 """Legs per direction (along the nose, then across it): 2 × 16 × 2 s plus two ≈ 2.5 s
 transitions ≈ 69 s."""
@@ -229,7 +230,7 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "calibration",
-            "The zero-angle calibration manoeuvre (~70 s, heading held): 16 brisk 3.5 m legs "
+            "The zero-angle calibration manoeuvre (~70 s, heading held): 16 brisk 4 m legs "
             "back and forth along the nose, reversing every 2 s, then 16 across it.",
             72.0,
             DEFAULT_ZERO_ANGLE_RAD,

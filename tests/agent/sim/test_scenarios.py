@@ -15,8 +15,9 @@ MAX_ACCEL_M_S2 = 3.5
 MAX_YAW_RATE_RAD_S = np.deg2rad(60.0)
 BRISK = {"sprint", "calibration"}
 """Scenarios flown hard on purpose (fast dashes; the calibration manoeuvre's reversals)."""
-BRISK_MAX_ACCEL_M_S2 = 4.5
-BRISK_MAX_TILT_DEG = 25.0
+BRISK_MAX_ACCEL_M_S2 = 5.0
+"""ArduPilot Loiter's default acceleration limit."""
+BRISK_MAX_TILT_DEG = 27.0
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

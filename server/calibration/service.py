@@ -6,6 +6,11 @@ track) is only changed with ``confirm_flying``; one apply per drone at a time (a
 concurrently → :class:`Conflict`), and ``expected_zero_angle_rad`` makes a stale apply a
 :class:`Conflict` too. The agent switches atomically and replies the value in force; the change
 is also recorded in the drone's active flight log when the flight library is present.
+
+The guided calibration: :meth:`CalibrationService.start_manoeuvre` marks the start of the
+calibration manoeuvre on the agent, :meth:`~CalibrationService.manoeuvre` reads how far it has
+got, and an estimate with ``manoeuvre=True`` runs over exactly the data flown since the start;
+:func:`methods` is what the page says about each method and what to fly.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from typing import Any
 import numpy as np
 from fastapi import FastAPI
 
+from agent.calibration import MANOEUVRE, PROMISES
 from server.calibration import link
 from server.calibration.errors import AgentUnreachable, Conflict, InvalidValue
 from server.state import DroneRegistry, DroneState
@@ -30,6 +36,9 @@ log = logging.getLogger(__name__)
 FLYING_SPEED_M_S = 0.2
 SPEED_WINDOW_S = 1.0
 ESTIMATE_METHODS = ("auto", "wall", "motion")
+DEFAULT_ESTIMATE_S = 20.0
+"""An estimate over the last 20 s unless told otherwise: a wall estimate's 10–20 s hover."""
+MANOEUVRE_ACTIONS = ("start",)
 PREVIEW_TIMEOUT_S = 5.0
 CHANGE_METADATA = "calibration_change"
 
@@ -53,6 +62,11 @@ def check_sigma(value: Any) -> float:
     if not (math.isfinite(value) and 0.0 <= value < math.pi):
         raise InvalidValue(f"sigma_rad must be finite and in [0, pi) rad, got {value!r}")
     return float(value)
+
+
+def methods() -> dict[str, Any]:
+    """What each estimation method can and cannot promise, and the manoeuvre to fly (text)."""
+    return {"promises": dict(PROMISES), "manoeuvre": MANOEUVRE}
 
 
 def speed_m_s(state: DroneState) -> float:
@@ -169,16 +183,37 @@ class CalibrationService:
         reply["speed_m_s"] = speed_m_s(self._online(drone_id))
         return reply
 
-    async def start_estimate(self, drone_id: str, method: Any, seconds: Any) -> dict[str, Any]:
+    async def start_estimate(
+        self, drone_id: str, method: Any, seconds: Any = None, *, manoeuvre: Any = False
+    ) -> dict[str, Any]:
+        """Start an estimate over the last ``seconds`` (default :data:`DEFAULT_ESTIMATE_S`), or
+        with ``manoeuvre`` over the data since the manoeuvre's start."""
         if method not in ESTIMATE_METHODS:
             raise InvalidValue(f"method must be one of {', '.join(ESTIMATE_METHODS)}")
-        if isinstance(seconds, bool) or not isinstance(seconds, int | float):
-            raise InvalidValue(f"seconds must be a number, got {seconds!r}")
-        if not math.isfinite(float(seconds)):
-            raise InvalidValue("seconds must be finite")
-        return await self._query_json(
-            drone_id, "calibration/estimate", {"method": method, "seconds": float(seconds)}
-        )
+        if not isinstance(manoeuvre, bool):
+            raise InvalidValue(f"manoeuvre must be true or false, got {manoeuvre!r}")
+        if manoeuvre:
+            if seconds is not None:
+                raise InvalidValue("give seconds or manoeuvre, not both")
+            body: dict[str, Any] = {"method": method, "manoeuvre": True}
+        else:
+            seconds = DEFAULT_ESTIMATE_S if seconds is None else seconds
+            if isinstance(seconds, bool) or not isinstance(seconds, int | float):
+                raise InvalidValue(f"seconds must be a number, got {seconds!r}")
+            if not math.isfinite(float(seconds)):
+                raise InvalidValue("seconds must be finite")
+            body = {"method": method, "seconds": float(seconds)}
+        return await self._query_json(drone_id, "calibration/estimate", body)
 
     async def estimate(self, drone_id: str) -> dict[str, Any]:
         return await self._query_json(drone_id, "calibration/estimate")
+
+    async def manoeuvre(self, drone_id: str) -> dict[str, Any]:
+        """How far the calibration manoeuvre has got (see ``agent.live.calibration``)."""
+        return await self._query_json(drone_id, "calibration/manoeuvre")
+
+    async def start_manoeuvre(self, drone_id: str, action: Any = "start") -> dict[str, Any]:
+        """Mark the start of the calibration manoeuvre now; the progress from then."""
+        if action not in MANOEUVRE_ACTIONS:
+            raise InvalidValue(f"action must be one of {', '.join(MANOEUVRE_ACTIONS)}")
+        return await self._query_json(drone_id, "calibration/manoeuvre", {"action": action})

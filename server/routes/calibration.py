@@ -1,5 +1,6 @@
-"""Calibration routes (DESIGN §8): ``GET``/``PUT /api/drones/{id}/calibration``, the preview and
-estimate helpers of the calibration page, and the page itself (``GET /calibration``)."""
+"""Calibration routes (DESIGN §8): ``GET``/``PUT /api/drones/{id}/calibration``, the preview,
+estimate and manoeuvre helpers of the calibration page, what each method promises
+(``GET /api/calibration/methods``), and the page itself (``GET /calibration``)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, StrictBool
 
 from server.auth import Role, allows
 from server.calibration.errors import CalibrationServerError
-from server.calibration.service import CalibrationService
+from server.calibration.service import CalibrationService, methods
 from server.deps import OperatorDep, RegistryDep, RoleDep, SettingsDep, ViewerDep
 from server.routes.drones import get_drone_state
 
@@ -33,10 +34,22 @@ class CalibrationPut(BaseModel):
 
 
 class EstimatePost(BaseModel):
+    """Over the last ``seconds`` (default 20 s), or with ``manoeuvre`` over the data since the
+    calibration manoeuvre's start."""
+
     model_config = ConfigDict(extra="forbid")
 
     method: str = "auto"
-    seconds: Any = 20.0
+    seconds: Any = None
+    manoeuvre: StrictBool = False
+
+
+class ManoeuvrePost(BaseModel):
+    """``{"action": "start"}``: the calibration manoeuvre starts now."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    action: Any
 
 
 def _service(request: Request) -> CalibrationService:
@@ -92,7 +105,11 @@ async def post_estimate(
     drone_id: str, body: EstimatePost, request: Request, registry: RegistryDep, _: OperatorDep
 ) -> dict[str, Any]:
     state = get_drone_state(drone_id, registry)
-    return await _call(_service(request).start_estimate(state.id, body.method, body.seconds))
+    return await _call(
+        _service(request).start_estimate(
+            state.id, body.method, body.seconds, manoeuvre=body.manoeuvre
+        )
+    )
 
 
 @router.get("/api/drones/{drone_id}/calibration/estimate")
@@ -101,6 +118,28 @@ async def get_estimate(
 ) -> dict[str, Any]:
     state = get_drone_state(drone_id, registry)
     return await _call(_service(request).estimate(state.id))
+
+
+@router.get("/api/drones/{drone_id}/calibration/manoeuvre")
+async def get_manoeuvre(
+    drone_id: str, request: Request, registry: RegistryDep, _: ViewerDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).manoeuvre(state.id))
+
+
+@router.post("/api/drones/{drone_id}/calibration/manoeuvre")
+async def post_manoeuvre(
+    drone_id: str, body: ManoeuvrePost, request: Request, registry: RegistryDep, _: OperatorDep
+) -> dict[str, Any]:
+    state = get_drone_state(drone_id, registry)
+    return await _call(_service(request).start_manoeuvre(state.id, body.action))
+
+
+@router.get("/api/calibration/methods")
+async def get_methods(_: ViewerDep) -> dict[str, Any]:
+    """What each method can and cannot promise, and the manoeuvre to fly."""
+    return methods()
 
 
 @router.get("/calibration", include_in_schema=False)

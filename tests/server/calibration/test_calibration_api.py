@@ -1,5 +1,6 @@
 """GET/PUT /api/drones/{id}/calibration over real Zenoh to the agent's real calibration handlers:
-values, persistence, bad input, stale and concurrent applies, offline and flying drones."""
+values, persistence, bad input, stale and concurrent applies, offline and flying drones; the
+guided calibration's manoeuvre start, progress and estimate over it, and the methods' promises."""
 
 from __future__ import annotations
 
@@ -15,13 +16,24 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from agent.calibration import MANOEUVRE, PROMISES
+from agent.calibration.manoeuvre import LEGS_PER_DIRECTION
 from agent.live.calibration import AgentCalibration
 from agent.live.pipeline import LivePipeline, PoseEstimate, SweepSnapshot
 from agent.live.publisher import ZenohPublisher
 from agent.odometry.config import TamConfig
+from agent.sim.runner import event_message, scenario_by_name
+from agent.sim.samples import FcSample, SimEvent
+from agent.sim.simulator import HangarSimulator
 from server.app import create_app
 from server.calibration import calibration_extension
-from tests.server.conftest import OPERATOR_PASSWORD, make_settings, wait_for
+from tests.server.conftest import (
+    OPERATOR_PASSWORD,
+    VIEWER_PASSWORD,
+    free_port,
+    make_settings,
+    wait_for,
+)
 
 DRONE = "d1"
 START_ZERO_RAD = 0.0375
@@ -254,3 +266,101 @@ def test_a_change_lands_in_the_flight_log(tmp_path: Path, endpoint: str) -> None
     assert float(change["zero_angle_rad"]) == 0.07
     assert float(change["old_zero_angle_rad"]) == START_ZERO_RAD
     assert change["by"].startswith("operator")
+
+
+# -- the guided calibration --------------------------------------------------------------------
+
+
+def _fly(drone: Drone, sim: HangarSimulator, events: Iterator[SimEvent], until_s: float) -> None:
+    """The simulator's FC poses into the agent's ring, as its flight loop hands them over."""
+    for event in events:
+        if isinstance(event, FcSample):
+            drone.calibration.ring.add(*event_message(event))
+        if sim.to_s(event.stamp_ns) >= until_s:
+            return
+
+
+def test_manoeuvre_start_and_progress(client: TestClient, drone: Drone) -> None:
+    path = f"/api/drones/{DRONE}/calibration/manoeuvre"
+    sim = HangarSimulator(scenario_by_name("calibration"), 2)
+    events = iter(sim.events(60.0, include_scans=False))
+    _fly(drone, sim, events, 2.0)
+    idle = client.get(path)
+    assert idle.status_code == 200, idle.text
+    assert idle.json()["started_ns"] is None and idle.json()["instructions"] == MANOEUVRE
+    started = client.post(path, json={"action": "start"})
+    assert started.status_code == 200, started.text
+    assert started.json()["started_ns"] == drone.calibration.ring.newest_ns
+    assert started.json()["fraction"] == 0.0 and started.json()["along_legs"] == 0
+    _fly(drone, sim, events, 20.0)
+    progress = client.get(path).json()
+    assert progress["started_ns"] == started.json()["started_ns"]
+    assert progress["along_legs"] >= 6 and progress["across_legs"] == 0
+    assert 0.0 < progress["fraction"] < 0.5 and not progress["done"]
+    assert progress["seconds"] == pytest.approx(18.0, abs=0.05)
+    assert "along the nose" in progress["message"]
+    assert progress["legs_per_direction"] == LEGS_PER_DIRECTION
+
+
+@pytest.mark.parametrize(
+    ("body", "word"),
+    [
+        ('{"action": "stop"}', "action"),
+        ('{"action": 1}', "action"),
+        ("{}", "action"),
+        ('{"action": "start", "seconds": 3}', "seconds"),
+        ("[1]", ""),
+    ],
+)
+def test_bad_manoeuvre_requests_are_422(
+    client: TestClient, drone: Drone, body: str, word: str
+) -> None:
+    r = client.post(f"/api/drones/{DRONE}/calibration/manoeuvre", content=body,
+                    headers={"Content-Type": "application/json"})  # fmt: skip
+    assert r.status_code == 422, r.text
+    assert word in r.json()["detail"]
+    assert drone.calibration.manoeuvre.started_ns is None
+
+
+def test_manoeuvre_estimate_refusals(client: TestClient, drone: Drone) -> None:
+    path = f"/api/drones/{DRONE}/calibration/estimate"
+    r = client.post(path, json={"method": "motion", "manoeuvre": True})
+    assert r.status_code == 409 and "no manoeuvre started" in r.json()["detail"]
+    assert client.post(path, json={"manoeuvre": "yes"}).status_code == 422
+    r = client.post(path, json={"manoeuvre": True, "seconds": 30})
+    assert r.status_code == 422 and "not both" in r.json()["detail"]
+    sim = HangarSimulator(scenario_by_name("calibration"), 2)
+    events = iter(sim.events(10.0, include_scans=False))
+    _fly(drone, sim, events, 1.0)
+    assert client.post(f"/api/drones/{DRONE}/calibration/manoeuvre",
+                       json={"action": "start"}).status_code == 200  # fmt: skip
+    _fly(drone, sim, events, 3.0)
+    r = client.post(path, json={"method": "motion", "manoeuvre": True})
+    assert r.status_code == 503 and "only 2.0 s flown" in r.json()["detail"]
+    assert client.get(path).json()["state"] == "idle"
+
+
+def test_manoeuvre_needs_an_operator_and_an_online_drone(client: TestClient, drone: Drone) -> None:
+    path = f"/api/drones/{DRONE}/calibration/manoeuvre"
+    assert client.post("/api/logout").status_code in (200, 204)
+    assert client.post(path, json={"action": "start"}).status_code == 401
+    assert client.post("/api/login", json={"password": VIEWER_PASSWORD}).status_code == 200
+    assert client.get(path).status_code == 200  # a viewer may watch the progress
+    assert client.post(path, json={"action": "start"}).status_code == 403
+    assert drone.calibration.manoeuvre.started_ns is None
+    assert client.get("/api/drones/nope/calibration/manoeuvre").status_code == 404
+    drone.publisher.close()
+    wait_for(lambda: not _online(client), 10.0, "drone offline")
+    r = client.get(path)
+    assert r.status_code == 503 and "offline" in r.json()["detail"]
+
+
+def test_methods_say_what_each_promises(client: TestClient, tmp_path: Path) -> None:
+    r = client.get("/api/calibration/methods")
+    assert r.status_code == 200, r.text
+    assert r.json() == {"promises": PROMISES, "manoeuvre": MANOEUVRE}
+    assert set(r.json()["promises"]) == {"wall", "motion"}
+    other = f"tcp/127.0.0.1:{free_port()}"
+    app = create_app(make_settings(tmp_path / "other", other), [calibration_extension])
+    with TestClient(app) as anonymous:
+        assert anonymous.get("/api/calibration/methods").status_code == 401

@@ -40,10 +40,11 @@ def station(tmp_path: Path) -> Iterator[Station]:
         yield Station(live.base_url, live.zenoh_endpoint)
 
 
-def start_agent(endpoint: str, folder: Path) -> subprocess.Popen[bytes]:
-    """``tam agent --sim`` hovering before a wall, its calibration file in ``folder``."""
+def start_agent(endpoint: str, folder: Path, scenario: str = "static") -> subprocess.Popen[bytes]:
+    """``tam agent --sim`` flying ``scenario`` (default: hovering before a wall), its calibration
+    file in ``folder``."""
     return subprocess.Popen(
-        [sys.executable, "-m", "agent.cli", "agent", "--sim", "--scenario", "static",
+        [sys.executable, "-m", "agent.cli", "agent", "--sim", "--scenario", scenario,
          "--drone-id", "d1", "--zenoh-connect", endpoint,
          "--calibration-file", str(folder / "d1.calibration.json"),
          "--record-dir", str(folder / "raw")],

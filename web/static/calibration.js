@@ -2,6 +2,9 @@
 // angle, encoder angle per point, base_link → laser_mount), so any candidate zero angle is
 // re-projected here, instantly: p_mount = (r cos a, r sin a cos t, r sin a sin t) with
 // t = encoder + zero (DESIGN §3), p_base = R_bm p_mount + t_bm.
+// The guided calibration: Start marks the manoeuvre's start on the agent, its progress (legs
+// flown, σ predicted so far) is polled once a second, Estimate runs the motion method over
+// exactly the manoeuvre, Apply sets the result with its σ.
 "use strict";
 
 const DEG = Math.PI / 180;
@@ -9,6 +12,9 @@ const SLIDER_HALF_RANGE_DEG = 10;
 const PREVIEW_PERIOD_MS = 1000;
 const STATE_PERIOD_MS = 2000;
 const ESTIMATE_POLL_MS = 500;
+const MANOEUVRE_POLL_MS = 1000;
+const MANOEUVRE_IDLE_POLL_MS = 5000;
+const MIN_ESTIMATE_S = 5;
 const FRONT_MIN_M = 0.8;
 const FRONT_HALF_ANGLE = 40 * DEG;
 const WALL_BAND_M = 1.0;
@@ -16,8 +22,13 @@ const WALL_BAND_M = 1.0;
 const $ = (id) => document.getElementById(id);
 const state = {
   drone: null, picked: null, inForce: null, candidate: null, touched: false, preview: null,
-  estimate: null, estimating: false,
+  estimate: null, estimateSigma: null, estimateMethod: null, estimating: false,
+  candidateSigma: null,
+  manoeuvre: null, guided: null, manoeuvreTimer: null,
 };
+
+const path = (suffix = "") =>
+  `/api/drones/${encodeURIComponent(state.drone)}/calibration${suffix}`;
 
 async function api(path, options = {}) {
   const init = { credentials: "same-origin", ...options };
@@ -148,9 +159,10 @@ function draw() {
 
 // -- candidate --------------------------------------------------------------------------------
 
-function setCandidate(rad, fromUser) {
+function setCandidate(rad, fromUser, sigmaRad = null) {
   state.candidate = rad;
   if (fromUser) state.touched = true;
+  state.candidateSigma = sigmaRad;  // the σ of an estimate taken as it is, else null
   const deg = rad / DEG;
   $("cal-candidate").value = deg.toFixed(2);
   $("cal-candidate-rad").textContent = `${rad.toFixed(6)} rad`;
@@ -192,7 +204,11 @@ async function loadDrones() {
     state.inForce = null;
     state.touched = false;
     state.preview = null;
+    state.manoeuvre = null;
+    state.guided = null;
+    renderGuidedResult();
     await refresh();
+    scheduleManoeuvre(0);
   }
   const drone = res.body.find((d) => d.id === state.drone);
   const pill = $("cal-online");
@@ -218,11 +234,12 @@ async function loadCalibration() {
     for (const text of [fmtTime(c.changed_at), (c.old_zero_angle_rad / DEG).toFixed(3),
       (c.zero_angle_rad / DEG).toFixed(3), c.method, c.by]) row.insertCell().textContent = text;
   }
+  renderGuidedResult();
   if (changed && !state.touched) {
     centreSlider(cal.zero_angle_rad / DEG);
     setCandidate(cal.zero_angle_rad, false);
   } else if (state.candidate !== null) {
-    setCandidate(state.candidate, false);
+    setCandidate(state.candidate, false, state.candidateSigma);
   }
 }
 
@@ -239,60 +256,198 @@ async function refresh() { await loadCalibration(); await loadPreview(); }
 
 // -- actions ----------------------------------------------------------------------------------
 
-async function apply() {
-  const msg = $("cal-apply-msg");
-  if (!state.drone || state.candidate === null) return;
-  const path = `/api/drones/${encodeURIComponent(state.drone)}/calibration`;
-  const body = { zero_angle_rad: state.candidate, expected_zero_angle_rad: state.inForce };
-  let res = await api(path, { method: "PUT", json: body });
+// PUT the zero angle (asking first when the drone is flying); shows the outcome in ``msg``.
+async function putZeroAngle(body, msg) {
+  let res = await api(path(), { method: "PUT", json: body });
   if (res.status === 409 && /flying/.test(res.body.detail)) {
     if (!window.confirm(`${res.body.detail}\n\nApply anyway?`)) {
-      msg.textContent = "not applied (drone flying)"; msg.className = "err"; return;
+      msg.textContent = "not applied (drone flying)"; msg.className = "err"; return false;
     }
-    res = await api(path, { method: "PUT", json: { ...body, confirm_flying: true } });
+    res = await api(path(), { method: "PUT", json: { ...body, confirm_flying: true } });
   }
   if (!res.ok) {
     msg.textContent = res.status === 401 || res.status === 403
       ? "log in as operator to apply" : res.body.detail;
     msg.className = "err";
-    return;
+    return false;
   }
-  msg.textContent = `in force: ${fmtDeg(res.body.zero_angle_rad, 3)}`;
+  const sigma = body.sigma_rad === undefined ? "" : ` ± ${fmtDeg(body.sigma_rad, 3)}`;
+  msg.textContent = `in force: ${fmtDeg(res.body.zero_angle_rad, 3)}${sigma}`;
   msg.className = "ok";
   state.touched = false;
   await loadCalibration();
+  return true;
 }
 
-async function estimate() {
-  if (!state.drone || state.estimating) return;
-  const out = $("cal-estimate-out");
-  const path = `/api/drones/${encodeURIComponent(state.drone)}/calibration/estimate`;
-  const res = await api(path, { method: "POST",
-    json: { method: $("cal-method").value, seconds: Number($("cal-seconds").value) } });
-  if (!res.ok) { out.textContent = res.body.detail; return; }
+async function apply() {
+  if (!state.drone || state.candidate === null) return;
+  const body = { zero_angle_rad: state.candidate, expected_zero_angle_rad: state.inForce };
+  if (state.candidateSigma !== null) {  // an estimate, unchanged: its σ and method go too
+    body.sigma_rad = state.candidateSigma;
+    body.method = state.estimateMethod;
+  }
+  await putZeroAngle(body, $("cal-apply-msg"));
+}
+
+// Start an estimate job and follow it to its end: {result} of the finished job, or {error}.
+async function runEstimate(body, out) {
+  if (state.estimating) return { error: "an estimate is already running" };
+  const res = await api(path("/estimate"), { method: "POST", json: body });
+  if (!res.ok) return { error: res.body.detail };
   state.estimating = true;
-  out.textContent = "estimating…";
-  $("cal-use-estimate").classList.add("hidden");
+  out.textContent = "estimating… (the motion method runs the odometry a few times: about a minute)";
   try {
     let job = res.body;
     while (job.state === "running") {
       await new Promise((r) => setTimeout(r, ESTIMATE_POLL_MS));
-      const poll = await api(path);
-      if (!poll.ok) { out.textContent = poll.body.detail; return; }
+      const poll = await api(path("/estimate"));
+      if (!poll.ok) return { error: poll.body.detail };
       job = poll.body;
     }
-    if (job.state === "done" && job.result) {
-      const e = job.result;
-      state.estimate = e.zero_angle_rad;
-      out.textContent = `${fmtDeg(e.zero_angle_rad, 3)} ± ${fmtDeg(e.sigma_rad, 3)} (${e.method}, ` +
-        `${e.samples} samples over ${((e.span_end_ns - e.span_start_ns) / 1e9).toFixed(1)} s)`;
-      $("cal-use-estimate").classList.remove("hidden");
-    } else {
-      out.textContent = `no estimate: ${job.error}`;
-    }
+    return job.state === "done" && job.result
+      ? { result: job.result } : { error: job.error || job.state };
   } finally {
     state.estimating = false;
   }
+}
+
+function describeEstimate(e) {
+  return `${fmtDeg(e.zero_angle_rad, 3)} ± ${fmtDeg(e.sigma_rad, 3)} (${e.method}, ` +
+    `${e.samples} samples over ${((e.span_end_ns - e.span_start_ns) / 1e9).toFixed(1)} s)`;
+}
+
+async function estimate() {
+  if (!state.drone) return;
+  const out = $("cal-estimate-out");
+  $("cal-use-estimate").classList.add("hidden");
+  const job = await runEstimate(
+    { method: $("cal-method").value, seconds: Number($("cal-seconds").value) }, out);
+  if (!job.result) { out.textContent = `no estimate: ${job.error}`; return; }
+  const e = job.result;
+  state.estimate = e.zero_angle_rad;
+  state.estimateSigma = e.sigma_rad;
+  state.estimateMethod = e.method;
+  out.textContent = describeEstimate(e);
+  $("cal-use-estimate").classList.remove("hidden");
+}
+
+// -- guided calibration -----------------------------------------------------------------------
+
+async function loadMethods() {
+  const res = await api("/api/calibration/methods");
+  if (!res.ok) return;
+  const list = $("cal-promises");
+  list.innerHTML = "";
+  for (const [method, promise] of Object.entries(res.body.promises)) {
+    const term = document.createElement("dt");
+    term.textContent = method;
+    const text = document.createElement("dd");
+    text.textContent = promise;
+    text.dataset.method = method;
+    term.dataset.method = method;
+    list.append(term, text);
+  }
+  if ($("cal-instructions").textContent === "–") $("cal-instructions").textContent = res.body.manoeuvre;
+  markChosenMethod();
+}
+
+function markChosenMethod() {
+  const chosen = $("cal-method").value;
+  for (const el of $("cal-promises").children) {
+    el.classList.toggle("chosen", chosen === "auto" || el.dataset.method === chosen);
+  }
+}
+
+function renderManoeuvre(p) {
+  state.manoeuvre = p;
+  $("cal-instructions").textContent = p.instructions;
+  const started = p.started_ns !== null;
+  const pct = started ? Math.round(100 * p.fraction) : 0;
+  const bar = $("cal-man-bar");
+  bar.setAttribute("aria-valuenow", String(pct));
+  bar.classList.toggle("done", started && p.done);
+  $("cal-man-fill").style.width = `${pct}%`;
+  $("cal-man-started").textContent = started
+    ? `started ${new Date(p.started_ns / 1e6).toLocaleTimeString()}` : "not started";
+  $("cal-man-msg").textContent = started ? p.message
+    : "Press Start when the drone hovers in open space, then fly the manoeuvre.";
+  $("cal-man-along").textContent = started ? String(p.along_legs) : "0";
+  $("cal-man-across").textContent = started ? String(p.across_legs) : "0";
+  for (const el of document.querySelectorAll(".cal-man-legs")) {
+    el.textContent = String(p.legs_per_direction);
+  }
+  $("cal-man-sigma").textContent = started && p.predicted_sigma_rad !== null
+    ? fmtDeg(p.predicted_sigma_rad, 3) : "–";
+  $("cal-man-target").textContent = fmtDeg(p.target_sigma_rad, 3);
+  $("cal-man-seconds").textContent = started ? p.seconds.toFixed(0) : "0";
+  $("cal-man-estimate").disabled = !started || p.seconds < MIN_ESTIMATE_S || state.estimating;
+}
+
+async function loadManoeuvre() {
+  if (!state.drone) return;
+  const res = await api(path("/manoeuvre"));
+  if (res.ok) renderManoeuvre(res.body);
+  else $("cal-man-msg").textContent = `progress: ${res.body.detail}`;
+}
+
+// Poll once a second while a manoeuvre is flown, every few seconds otherwise (another
+// operator's start shows too).
+function scheduleManoeuvre(delayMs) {
+  clearTimeout(state.manoeuvreTimer);
+  state.manoeuvreTimer = setTimeout(async () => {
+    await loadManoeuvre();
+    const p = state.manoeuvre;
+    const flying = p && p.started_ns !== null && !p.done;
+    scheduleManoeuvre(flying ? MANOEUVRE_POLL_MS : MANOEUVRE_IDLE_POLL_MS);
+  }, delayMs);
+}
+
+async function startManoeuvre() {
+  if (!state.drone) return;
+  const res = await api(path("/manoeuvre"), { method: "POST", json: { action: "start" } });
+  if (!res.ok) {
+    $("cal-man-msg").textContent = res.status === 401 || res.status === 403
+      ? "log in as operator to start" : res.body.detail;
+    return;
+  }
+  state.guided = null;
+  renderGuidedResult();
+  $("cal-man-apply-msg").textContent = "";
+  renderManoeuvre(res.body);
+  scheduleManoeuvre(MANOEUVRE_POLL_MS);
+}
+
+function renderGuidedResult() {
+  const g = state.guided;
+  $("cal-man-apply").classList.toggle("hidden", !g);
+  if (!g) { $("cal-man-change").textContent = ""; return; }
+  $("cal-man-result").textContent = describeEstimate(g);
+  if (state.inForce === null) return;
+  const delta = g.zero_angle_rad - state.inForce;
+  $("cal-man-change").textContent = `change ${delta >= 0 ? "+" : ""}${(delta / DEG).toFixed(3)}° ` +
+    `against ${fmtDeg(state.inForce, 3)} in force`;
+}
+
+async function guidedEstimate() {
+  if (!state.drone) return;
+  const out = $("cal-man-result");
+  state.guided = null;
+  renderGuidedResult();
+  $("cal-man-estimate").disabled = true;
+  const job = await runEstimate({ method: "motion", manoeuvre: true }, out);
+  if (state.manoeuvre) renderManoeuvre(state.manoeuvre);
+  if (!job.result) { out.textContent = `no estimate: ${job.error}`; return; }
+  state.guided = job.result;
+  renderGuidedResult();
+}
+
+async function guidedApply() {
+  const g = state.guided;
+  if (!state.drone || !g) return;
+  await putZeroAngle({
+    zero_angle_rad: g.zero_angle_rad, sigma_rad: g.sigma_rad, method: g.method,
+    expected_zero_angle_rad: state.inForce,
+  }, $("cal-man-apply-msg"));
 }
 
 async function login(ev) {
@@ -317,8 +472,12 @@ function wire() {
   $("cal-apply").addEventListener("click", apply);
   $("cal-estimate").addEventListener("click", estimate);
   $("cal-use-estimate").addEventListener("click", () => {
-    if (state.estimate !== null) setCandidate(state.estimate, true);
+    if (state.estimate !== null) setCandidate(state.estimate, true, state.estimateSigma);
   });
+  $("cal-method").addEventListener("change", markChosenMethod);
+  $("cal-man-start").addEventListener("click", startManoeuvre);
+  $("cal-man-estimate").addEventListener("click", guidedEstimate);
+  $("cal-man-apply").addEventListener("click", guidedApply);
   $("cal-drone").addEventListener("change", (ev) => { state.picked = ev.target.value; loadDrones(); });
   $("cal-extent").addEventListener("change", draw);
   $("cal-front-only").addEventListener("change", draw);
@@ -327,6 +486,7 @@ function wire() {
 }
 
 wire();
+loadMethods();
 loadDrones();
 setInterval(loadDrones, STATE_PERIOD_MS);
 setInterval(loadCalibration, STATE_PERIOD_MS);

@@ -27,6 +27,8 @@ from agent.sim.samples import FcSample, SimEvent
 from agent.sim.simulator import HangarSimulator
 from server.app import create_app
 from server.calibration import calibration_extension
+from shared import conversions as conv
+from shared import msgs
 from tests.server.conftest import (
     OPERATOR_PASSWORD,
     VIEWER_PASSWORD,
@@ -38,6 +40,7 @@ from tests.server.conftest import (
 DRONE = "d1"
 START_ZERO_RAD = 0.0375
 CONNECT_TIMEOUT_S = 10.0
+HEARTBEAT_S = 0.5
 
 
 @dataclass
@@ -73,15 +76,29 @@ def start_drone(endpoint: str, file: Path) -> Drone:
     return Drone(publisher, calibration, pipeline, file)
 
 
+def heartbeat(drone: Drone, stop: threading.Event) -> None:
+    """A status every half second, as the agent sends one every second: the server calls a
+    drone silent for 2 s offline."""
+    while not stop.wait(HEARTBEAT_S):
+        drone.publisher.publish_status(
+            msgs.DiagnosticArray(header=conv.header(time.time_ns(), conv.FRAME_BASE))
+        )
+
+
 @pytest.fixture
 def drone(client: TestClient, endpoint: str, tmp_path: Path) -> Iterator[Drone]:
     d = start_drone(endpoint, tmp_path / "agent" / "d1.calibration.json")
+    stop = threading.Event()
+    beat = threading.Thread(target=heartbeat, args=(d, stop), daemon=True)
+    beat.start()
     try:
         wait_for(lambda: _online(client), 10.0, "drone online")
         wait_for(lambda: client.get(f"/api/drones/{DRONE}/calibration").status_code == 200,
                  10.0, "the agent's queryable")  # fmt: skip
         yield d
     finally:
+        stop.set()
+        beat.join(timeout=5.0)
         d.publisher.close()
 
 

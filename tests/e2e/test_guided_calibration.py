@@ -133,7 +133,7 @@ def fast_drone(station: Station, tmp_path: Path) -> Iterator[FastDrone]:
 
 
 def test_done_estimate_and_apply_with_sigma(
-    station: Station, page: Page, fast_drone: FastDrone
+    station: Station, page: Page, fast_drone: FastDrone, tmp_path: Path
 ) -> None:
     _login(page, station)
     page.goto(f"{station.base_url}/calibration")
@@ -179,8 +179,13 @@ def test_done_estimate_and_apply_with_sigma(
     expect(page.locator("#cal-man-apply-msg")).to_contain_text("in force", timeout=10_000)
     in_force = estimate["zero_angle_rad"]
     expect(page.locator("#cal-in-force")).to_contain_text(f"{in_force:.6f} rad", timeout=10_000)
+    expect(page.locator("#cal-man-change")).to_have_text(
+        f"applied: changed {change_deg:+.3f}° from {math.degrees(before):.3f}°"
+    )
+    expect(page.locator("#cal-man-apply")).to_be_hidden()
     zero = load_profile(fast_drone.profile_file).zero_angle  # the drone's profile, on disk
     assert zero.value_rad == in_force and zero.source == "motion"
     assert zero.sigma_rad == estimate["sigma_rad"]
     assert zero.history[-1].old_value_rad == before
     expect(page.locator("#cal-history tbody tr")).to_have_count(1)
+    page.screenshot(path=str(tmp_path / "guided_applied.png"))  # for a human look

@@ -419,13 +419,16 @@ async function startManoeuvre() {
 
 function renderGuidedResult() {
   const g = state.guided;
-  $("cal-man-apply").classList.toggle("hidden", !g);
+  $("cal-man-apply").classList.toggle("hidden", !g || g.appliedFrom !== undefined);
   if (!g) { $("cal-man-change").textContent = ""; return; }
   $("cal-man-result").textContent = describeEstimate(g);
-  if (state.inForce === null) return;
-  const delta = g.zero_angle_rad - state.inForce;
-  $("cal-man-change").textContent = `change ${delta >= 0 ? "+" : ""}${(delta / DEG).toFixed(3)}° ` +
-    `against ${fmtDeg(state.inForce, 3)} in force`;
+  const before = g.appliedFrom ?? state.inForce;
+  if (before === null) return;
+  const delta = g.zero_angle_rad - before;
+  const change = `${delta >= 0 ? "+" : ""}${(delta / DEG).toFixed(3)}°`;
+  $("cal-man-change").textContent = g.appliedFrom === undefined
+    ? `change ${change} against ${fmtDeg(before, 3)} in force`
+    : `applied: changed ${change} from ${fmtDeg(before, 3)}`;
 }
 
 async function guidedEstimate() {
@@ -444,10 +447,15 @@ async function guidedEstimate() {
 async function guidedApply() {
   const g = state.guided;
   if (!state.drone || !g) return;
-  await putZeroAngle({
+  const before = state.inForce;
+  const applied = await putZeroAngle({
     zero_angle_rad: g.zero_angle_rad, sigma_rad: g.sigma_rad, method: g.method,
-    expected_zero_angle_rad: state.inForce,
+    expected_zero_angle_rad: before,
   }, $("cal-man-apply-msg"));
+  if (applied && state.guided === g) {
+    g.appliedFrom = before;
+    renderGuidedResult();
+  }
 }
 
 async function login(ev) {

@@ -20,8 +20,9 @@ Commands (``tam/<id>/cmd/...``, see :mod:`agent.live.commands`):
   last 120 s when never started): ``predicted_sigma_rad`` (null before enough motion),
   ``target_sigma_rad``, ``along_legs``, ``across_legs``, ``legs_per_direction``, ``fraction``
   (0–1), ``done``, ``message`` (what is still to fly), ``started_ns`` (null when never
-  started), ``seconds`` (the span looked at) and ``instructions`` (what to fly). From the FC's
-  poses alone (see :mod:`agent.live.manoeuvre`): cheap enough to poll once a second.
+  started), ``seconds`` (since the start, in the sensors' clock; never started: the span of FC
+  poses looked at) and ``instructions`` (what to fly). From the FC's poses alone (see
+  :mod:`agent.live.manoeuvre`): cheap enough to poll once a second.
 
 Refusals are :class:`CommandError` whose message starts with ``invalid:`` (bad value),
 ``conflict:`` (stale expected value, an estimate already running) or ``unavailable:`` (no sweep

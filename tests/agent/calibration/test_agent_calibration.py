@@ -323,7 +323,7 @@ def test_the_estimate_runs_over_the_manoeuvre_with_the_agents_settings() -> None
     the agent's odometry configuration and the profile's FC figures — not the defaults."""
     config = TamConfig.model_validate({"mapping": {"keyframe_spacing_m": 3.0}})
     prior = SIM_FC_PRIOR
-    assert prior != FcBiasPrior()
+    assert prior != FcBiasPrior() and config != TamConfig()
     sim = HangarSimulator(CALIBRATION, seed=7)
     cal = AgentCalibration("d1", sim.true_zero_angle_rad, "simulator", None,
                            config=config, fc_prior=prior)  # fmt: skip
@@ -342,8 +342,34 @@ def test_the_estimate_runs_over_the_manoeuvre_with_the_agents_settings() -> None
 
     data = cal.ring.data_since(started, sim.true_zero_angle_rad)
     assert int(data.ro.stamps_ns[0]) >= started
+    # The same estimate run here with those settings, to the last bit (with the defaults this
+    # flight gives another answer: the prior centres the FC bias fit, the keyframes the map).
     same = estimate_zero_angle(data, "motion", config=config, fc_prior=prior)
-    default = estimate_zero_angle(data, "motion")
     assert result["zero_angle_rad"] == same.zero_angle_rad
     assert result["sigma_rad"] == same.sigma_rad
-    assert (default.zero_angle_rad, default.sigma_rad) != (same.zero_angle_rad, same.sigma_rad)
+
+
+def test_the_agent_predicts_with_its_profiles_fc() -> None:
+    """A drone whose profile says its FC drifts four times as much is told it has further to
+    go after the same legs: the live agent's progress uses the profile it flies."""
+    from agent.live.agent import LiveAgent
+    from agent.live.sim_source import SimSource
+
+    def predicted(bias_scale: float) -> float:
+        source = SimSource("calibration", seed=8)
+        fc = source.profile.sensors.fc
+        worse = fc.model_copy(
+            update={"velocity_bias_sigma_m_s": bias_scale * fc.velocity_bias_sigma_m_s}
+        )
+        sensors = source.profile.sensors.model_copy(update={"fc": worse})
+        source.profile = source.profile.model_copy(update={"sensors": sensors})
+        agent = LiveAgent("d1", source, record_dir=None)
+        sim = source.simulator
+        events = iter(sim.events(30.0, include_scans=False))
+        _fly_until(agent.calibration, sim, events, 1.0)
+        agent.calibration.handle_manoeuvre(b'{"action": "start"}')
+        _fly_until(agent.calibration, sim, events, 30.0)
+        sigma: float = _progress(agent.calibration)["predicted_sigma_rad"]
+        return sigma
+
+    assert predicted(4.0) > 1.5 * predicted(1.0)

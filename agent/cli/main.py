@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import logging
+import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -13,6 +14,12 @@ from agent.cli import commands
 from shared.errors import TamError
 
 EXIT_USER_ERROR = 2
+ONE_BLAS_THREAD_COMMANDS = frozenset({"agent", "demo"})
+"""Commands that run the live agent: its numerics run on one BLAS thread. The flight loop, the
+odometry worker and the drivers already share a drone's few cores; BLAS threads of their own
+contend with them (a 240×240 solve took 85 ms with OpenBLAS's default threads on a busy 2-core
+machine and 1 ms on one thread). Set before numpy loads; an environment value given wins."""
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -236,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in ONE_BLAS_THREAD_COMMANDS:
+        for name in BLAS_THREAD_VARIABLES:
+            os.environ.setdefault(name, "1")  # inherited by the demo's agent child too
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 <pid>`: every thread's stack on stderr (hangs)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     logging.basicConfig(

@@ -15,14 +15,20 @@ from agent.offline.log_data import PoseSeries, RawLogData
 from shared import conversions as conv
 from shared import msgs
 from shared.timeutil import NS_PER_S
-from shared.topics import TOPIC_FC_ODOMETRY, TOPIC_JOINT_STATES, TOPIC_SCAN, TOPIC_TF_STATIC
+from shared.topics import (
+    TOPIC_FC_ODOMETRY,
+    TOPIC_IMU,
+    TOPIC_JOINT_STATES,
+    TOPIC_SCAN,
+    TOPIC_TF_STATIC,
+)
 
 FloatArray = npt.NDArray[np.float64]
 DEFAULT_KEEP_S = 180.0
-"""Raw history kept: ≈ 0.5 MB/s as decoded messages (scans dominate), ≈ 100 MB. The motion
-method's σ shrinks as 1/√duration: ≈ 0.08° over 180 s; for ±0.1° at 2σ fly ~6 min and run
-``tam calibrate`` on the onboard log."""
-WANTED = (TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY)
+"""Raw history kept: ≈ 0.5 MB/s as decoded messages (scans dominate), ≈ 100 MB: the guided
+calibration manoeuvre (about 70 s) fits with room to spare."""
+WANTED = (TOPIC_SCAN, TOPIC_JOINT_STATES, TOPIC_FC_ODOMETRY, TOPIC_IMU)
+"""The gyro too: the odometry an estimate runs blends RO's heading with it, as offline."""
 
 
 class RawRing:
@@ -75,6 +81,8 @@ def data_from_messages(
     enc: list[tuple[int, float]] = []
     ro_t: list[int] = []
     ro_T: list[FloatArray] = []
+    imu_t: list[int] = []
+    imu_w: list[tuple[float, float, float]] = []
     for stamp, msg in items:
         if isinstance(msg, msgs.LaserScan):
             ranges = np.asarray(msg.ranges, dtype=np.float64)
@@ -85,6 +93,10 @@ def data_from_messages(
         elif isinstance(msg, msgs.Odometry):
             ro_t.append(stamp)
             ro_T.append(conv.pose_matrix(msg.pose.pose))
+        elif isinstance(msg, msgs.Imu):
+            w = msg.angular_velocity
+            imu_t.append(stamp)
+            imu_w.append((w.x, w.y, w.z))
     if len(scans) < 2 or len(enc) < 2 or len(ro_t) < 2:
         raise CalibrationError("not enough recent scans, encoder and odometry messages")
     enc.sort()
@@ -92,6 +104,7 @@ def data_from_messages(
     t = np.asarray(ro_t, dtype=np.int64)[order]
     T = np.stack(ro_T)[order]
     keep = np.concatenate([[True], np.diff(t) > 0])
+    imu_order = np.argsort(np.asarray(imu_t, dtype=np.int64), kind="stable")
     return RawLogData(
         path=Path("<live>"),
         zero_angle_rad=float(zero_angle_rad),
@@ -101,4 +114,6 @@ def data_from_messages(
         encoder_stamps_ns=np.asarray([e[0] for e in enc], dtype=np.int64),
         encoder_raw_rad=np.asarray([e[1] for e in enc]),
         scans=sorted(scans, key=lambda s: s.stamp_ns),
+        imu_stamps_ns=np.asarray(imu_t, dtype=np.int64)[imu_order],
+        gyro_rad_s=np.asarray(imu_w, dtype=np.float64).reshape(-1, 3)[imu_order],
     )

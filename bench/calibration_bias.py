@@ -196,6 +196,7 @@ def table(rows: list[Row], timings: list[float], command: str, seeds: list[int])
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 11)))
+    parser.add_argument("--scales", type=float, nargs="+", default=list(BIAS_SCALES))
     parser.add_argument("--logs", type=Path, default=Path("/tmp/tam-bench-calibration-logs"))
     parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
     parser.add_argument("--matrices", nargs="+", default=["orbit", "manoeuvre", "nominal"],
@@ -207,7 +208,7 @@ def main() -> None:
     timings: list[float] = []
     plan = []
     for matrix in args.matrices:
-        scales = (4.0,) if matrix == "nominal" else BIAS_SCALES
+        scales = [4.0] if matrix == "nominal" else args.scales
         for scale in scales:
             for seed in args.seeds:
                 plan.append((matrix, seed, scale))

@@ -55,6 +55,12 @@ LINEARISATION_PASSES = 3
 degrees)."""
 LINEARISED_RAD = 1e-8
 """A pass that moves ε less than this (≈ 6e-7°) ends the iteration."""
+ODOMETRY_ROTATION_SIGMA_RAD = math.radians(0.016)
+"""What the motion method's σ adds in quadrature for the LiDAR odometry itself: at the true zero
+angle, its displacements over a flight are turned off the truth's by ≈ 0.02° (its heading
+against its own track, which is exactly how a zero-angle error shows), more than their
+sweep-to-sweep noise allows. 0.016° is that excess as an RMS over the benchmark's tuning
+manoeuvres (the odometry's rotation against the ground truth, its statistical σ taken out)."""
 MIN_WHITE_M = 1e-5
 """Floor of the white noise σ_w (m): below any real sensor, keeps the algebra finite."""
 

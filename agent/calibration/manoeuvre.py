@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from agent.calibration.errors import CalibrationError
 from agent.calibration.fc_prior import FcBiasPrior
-from agent.calibration.hand_eye import rotation_sigma
+from agent.calibration.hand_eye import ODOMETRY_ROTATION_SIGMA_RAD, rotation_sigma
 from agent.calibration.windows import (
     MIN_MOVING_WINDOWS,
     MIN_WINDOW_MOTION_M,
@@ -158,13 +158,14 @@ def predicted_sigma(
     moving = np.linalg.norm(windows.d_fc, axis=1) >= MIN_WINDOW_MOTION_M
     if int(moving.sum()) < MIN_MOVING_WINDOWS:
         return math.inf
-    return rotation_sigma(
+    sigma = rotation_sigma(
         windows,
         bias_sigma_m_s=prior.sigma_m_s,
         bias_time_s=prior.time_s,
         white_m=PREDICTED_WHITE_M,
         pose_m=PREDICTED_POSE_M,
     )
+    return math.hypot(sigma, ODOMETRY_ROTATION_SIGMA_RAD)
 
 
 def manoeuvre_progress(

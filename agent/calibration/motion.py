@@ -1,17 +1,18 @@
 """Motion-based estimate: a hand–eye problem about the spin axis.
 
-A wrong zero angle δ rotates every sweep about the spin axis (vertical in ``base_link``), so
-LiDAR odometry run with it tracks a frame turned by δ about that axis: its body-frame
-displacements d_L over a window are the flight controller's d_F turned by ε ≈ −δ. Rotations
-about the axis commute with it and tell nothing: only horizontal *translation* makes δ
-observable, and hovering or pure rotation is refused.
+A trial zero angle δ off the truth rotates every sweep about the spin axis (vertical in
+``base_link``), so LiDAR odometry run with it tracks a frame turned by δ about that axis: the
+flight controller's body-frame displacements d_F over a sweep are the LiDAR's d_L turned by
+ε ≈ δ. Rotations about the axis commute with it and tell nothing: only horizontal
+*translation* makes δ observable, and hovering or pure rotation is refused.
 
 The FC's body velocity carries a slowly wandering bias that reads like a rotation when the drone
 keeps flying the same way in its own frame; :func:`~agent.calibration.hand_eye.fit_rotation`
-fits d_F = R(ε) d_L + bias + noise with the bias's level measured from the flight (its prior
-centred by :class:`~agent.calibration.fc_prior.FcBiasPrior`), so σ says how well this flight
-separates the two. ε(z) is zero at the true zero angle; a secant search over trial zero angles
-finds it, re-running the odometry each time.
+fits d_F = R(ε) d_L + bias + lag + noise with the bias's level measured from the flight (its
+prior centred by :class:`~agent.calibration.fc_prior.FcBiasPrior`), so σ says how well this
+flight separates the two. ε(z) is zero at the true zero angle; after a coarse scan for where the
+motion fits best, a bracketing secant search over trial zero angles finds it, re-running the
+odometry each time.
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ import numpy.typing as npt
 
 from agent.calibration.errors import CalibrationError, Unobservable
 from agent.calibration.fc_prior import FcBiasPrior
-from agent.calibration.hand_eye import RotationFit, fit_rotation
+from agent.calibration.hand_eye import ODOMETRY_ROTATION_SIGMA_RAD, RotationFit, fit_rotation
 from agent.calibration.result import ZeroAngleEstimate, wrap_angle
 from agent.calibration.windows import MIN_MOVING_WINDOWS, MIN_WINDOW_MOTION_M, pose_windows, track
 from agent.odometry.config import TamConfig
-from agent.offline.log_data import RawLogData
+from agent.offline.log_data import PoseSeries, RawLogData
 from agent.offline.process import ProcessResult, process_log
 from shared.timeutil import NS_PER_S
 
@@ -44,19 +45,24 @@ MAX_SIGMA_RAD = math.radians(2.0)
 """Refuse an answer less certain than this: coarser than setting the zero angle by eye from the
 calibration page's preview."""
 MAX_EVALUATIONS = 12
-"""Odometry runs at most after any scan: ≈ 2 to bracket the root from a tracked start, ≈ 4 to
+"""Odometry runs over the whole log at most after the scan: ≈ 2 to bracket the root, ≈ 4 to
 close in."""
 EXPANSION = 2.0
 """Before the mismatch changes sign, a step that did not halve it is followed by one at least
 this many times longer."""
-TRACKING_WHITE_M = 0.01
-"""The odometry tracks a trial zero angle when the FC's and its displacements differ, beyond the
-FC's bias and the clock lag, by less than this per sweep (white misfit): within a degree or two
-of the truth it is millimetres, with a zero angle many degrees off several centimetres."""
 SCAN_STEP_RAD = math.radians(5.0)
 SCAN_RANGE_RAD = math.radians(30.0)
-"""A start the odometry does not track is searched from in 5° steps out to ±30°: from a few
-degrees off the truth, the mismatch's sign leads the rest of the way."""
+"""Before the search, trial zero angles every 5° out to ±30° of the recorded one are tried: the
+odometry follows a wrong zero angle's turned world only within a few degrees (a tilted sweep
+turned about its own axis no longer fits a map built from sweeps tilted the other way), and
+within ±5° of the truth ε is linear. A zero angle more than 30° off needs a better start (the
+wall method's)."""
+NEAR_SIGMA_RATIO = 1.25
+"""The start's neighbourhood is good enough when its σ is within 25 % of the better of its
+neighbours' (an orbit's σ is nearly flat within ±5° of the truth, a manoeuvre's sharp)."""
+SCAN_DATA_S = 30.0
+"""The scan looks at the first 30 s only: enough moving sweeps to tell a fit from a misfit, at
+a fraction of the cost."""
 INITIAL_SLOPE = 1.0
 """dε/dz: a wrong zero angle turns the whole sweep, so the odometry's motion turns with it;
 refined by secant."""
@@ -127,38 +133,66 @@ def _describe(he: HandEye) -> str:
     )
 
 
-def _scan(evaluate: Callable[[float], HandEye], z0: float, he0: HandEye) -> tuple[float, HandEye]:
-    """Trial zero angles every :data:`SCAN_STEP_RAD` out to :data:`SCAN_RANGE_RAD` either side of
-    ``z0``, nearest first; the one whose sweeps the odometry tracks best (least white misfit),
-    stopping at the first it tracks."""
-    best = (z0, he0)
+def _head(data: RawLogData, seconds: float) -> RawLogData:
+    """The first ``seconds`` of scans of ``data``, with the FC, encoder and IMU covering them."""
+    end = data.scans[0].stamp_ns + round(seconds * NS_PER_S)
+    cover = end + NS_PER_S
+    ro = data.ro.stamps_ns <= cover
+    encoder = data.encoder_stamps_ns <= cover
+    imu = data.imu_stamps_ns <= cover
+    return dataclasses.replace(
+        data,
+        scans=[s for s in data.scans if s.stamp_ns < end],
+        ro=PoseSeries(data.ro.stamps_ns[ro], data.ro.T[ro]),
+        encoder_stamps_ns=data.encoder_stamps_ns[encoder],
+        encoder_raw_rad=data.encoder_raw_rad[encoder],
+        imu_stamps_ns=data.imu_stamps_ns[imu],
+        gyro_rad_s=data.gyro_rad_s[imu],
+    )
+
+
+def _scan(evaluate: Callable[[float], HandEye], z0: float) -> float:
+    """Where to start the search: ``z0`` when the root lies within :data:`SCAN_STEP_RAD` of it
+    and the motion fits no worse there than either side; else the trial zero angle, every
+    :data:`SCAN_STEP_RAD` out to :data:`SCAN_RANGE_RAD` either side of ``z0``, where the motion
+    fits best (least σ of ε). Far from the truth the odometry cannot follow the sweeps — it half
+    follows the FC, or loses its way — so ε means little there; but its σ grows, since the
+    motions then disagree by more than a rotation and the fit blames the FC's bias for it."""
     steps = round(SCAN_RANGE_RAD / SCAN_STEP_RAD)
-    for k in range(1, steps + 1):
-        for sign in (1.0, -1.0):
-            z = z0 + sign * k * SCAN_STEP_RAD
-            he = evaluate(z)
-            if he.fit.white_m < best[1].fit.white_m:
-                best = (z, he)
-            if he.fit.white_m <= TRACKING_WHITE_M:
-                return best
-    return best
+    fits: dict[int, HandEye | None] = {}
+
+    def at(k: int) -> HandEye | None:
+        if k not in fits:
+            try:
+                fits[k] = evaluate(z0 + k * SCAN_STEP_RAD)
+            except Unobservable:
+                fits[k] = None
+        return fits[k]
+
+    here, below, above = at(0), at(-1), at(1)
+    if here is not None and below is not None and above is not None:
+        bracketed = below.epsilon_rad < 0.0 < above.epsilon_rad
+        fits_best = here.sigma_rad <= NEAR_SIGMA_RATIO * min(below.sigma_rad, above.sigma_rad)
+        if bracketed and fits_best:
+            return z0
+    sigma = {k: he.sigma_rad for k in range(-steps, steps + 1) if (he := at(k)) is not None}
+    return z0 if not sigma else z0 + min(sigma, key=sigma.__getitem__) * SCAN_STEP_RAD
 
 
-def _search(evaluate: Callable[[float], HandEye], z0: float) -> tuple[float, HandEye, float]:
-    """The trial zero angle where ε = 0, the evaluation nearest it and dε/dz there.
+def _search(
+    evaluate: Callable[[float], HandEye], start: float, he: HandEye | None = None
+) -> tuple[float, HandEye, float]:
+    """The trial zero angle where ε = 0 within :data:`SCAN_STEP_RAD` of ``start``, the
+    evaluation nearest it and dε/dz there (``he``: the evaluation at ``start``, if made).
 
-    When the odometry does not track the sweeps at ``z0`` (a misfit above
-    :data:`TRACKING_WHITE_M`: its motion then follows the FC's and ε reads ≈ 0 wherever it is)
-    :func:`_scan` looks for a trial zero angle it tracks first. Then secant steps; far from the
-    truth the odometry half follows the FC (a sweep turned by many
-    degrees does not fit the map built from the sweeps before it), so |ε| understates the error
-    and flattens: a step that did not halve |ε| is followed by one at least twice as long, until
-    ε changes sign. Inside the bracket a secant step that would leave it is replaced by regula
-    falsi, and by bisection when the same side moved twice in a row.
+    Secant steps; where the odometry half follows the FC |ε| understates the error and flattens,
+    so a step that did not halve |ε| is followed by one at least twice as long, until ε changes
+    sign. Inside the bracket a secant step that would leave it is replaced by regula falsi, and
+    by bisection when the same side moved twice in a row.
     """
-    z, he = z0, evaluate(z0)
-    if he.fit.white_m > TRACKING_WHITE_M:
-        z, he = _scan(evaluate, z0, he)
+    lo_z, hi_z = start - SCAN_STEP_RAD, start + SCAN_STEP_RAD
+    z = start
+    he = he or evaluate(start)
     slope = INITIAL_SLOPE
     below: tuple[float, float] | None = None  # (z, ε) nearest the root with ε < 0
     above: tuple[float, float] | None = None
@@ -185,6 +219,7 @@ def _search(evaluate: Callable[[float], HandEye], z0: float) -> tuple[float, Han
             last_step = z - previous[0]
             if abs(z_new - z) < EXPANSION * abs(last_step):
                 z_new = z + math.copysign(EXPANSION * abs(last_step), -eps)
+        z_new = min(max(z_new, lo_z), hi_z)
         if abs(z_new - z) < CONVERGED_RAD:
             return z_new, he, slope
         previous, z = (z, eps), z_new
@@ -214,10 +249,20 @@ def estimate_motion(
         say(_describe(he))
         return he
 
-    z, he, slope = _search(evaluate, data.zero_angle_rad)
+    head = _head(data, SCAN_DATA_S) if data.duration_s > SCAN_DATA_S + SETTLE_S else data
+
+    def evaluate_head(z: float) -> HandEye:
+        he = hand_eye(head, z, config, prior)
+        say(f"scan: {_describe(he)}")
+        return he
+
+    z0 = data.zero_angle_rad
+    he0 = evaluate(z0)  # refuses a hover before any scan
+    start = _scan(evaluate_head, z0)
+    z, he, slope = _search(evaluate, start, he0 if start == z0 else None)
     if not math.isfinite(z):
         raise CalibrationError("motion method diverged")
-    sigma = he.sigma_rad / slope
+    sigma = math.hypot(he.sigma_rad / slope, ODOMETRY_ROTATION_SIGMA_RAD)
     if sigma > MAX_SIGMA_RAD:
         raise Unobservable(
             f"motion does not determine the zero angle well enough (σ {math.degrees(sigma):.2f}° "

@@ -16,7 +16,7 @@ from agent.calibration import (
     ManoeuvreProgress,
     manoeuvre_progress,
 )
-from agent.calibration.hand_eye import fit_rotation
+from agent.calibration.hand_eye import ODOMETRY_ROTATION_SIGMA_RAD, fit_rotation
 from agent.calibration.manoeuvre import LEGS_PER_DIRECTION, MAX_HISTORY_S
 from agent.offline.log_data import PoseSeries
 from agent.sim import scenarios
@@ -78,7 +78,8 @@ def test_the_predicted_sigma_tracks_the_estimate(bias_scale: float) -> None:
     for seconds in (30.0, 50.0, 72.0):
         predicted = manoeuvre_progress(_upto(fc, seconds), fc_prior=_prior(bias_scale))
         fit = fit_rotation(flight_windows("calibration", 5, seconds, bias_scale))
-        assert predicted.predicted_sigma_rad == pytest.approx(fit.sigma_rad, rel=0.35), seconds
+        reported = math.hypot(fit.sigma_rad, ODOMETRY_ROTATION_SIGMA_RAD)  # as estimate_motion
+        assert predicted.predicted_sigma_rad == pytest.approx(reported, rel=0.35), seconds
 
 
 def test_a_hover_and_a_turn_on_the_spot_show_no_progress() -> None:

@@ -3,7 +3,8 @@
 For each seed a true zero angle is drawn uniformly in ±20° and the log's calibration metadata is
 left at the scenario's default (a mis-set agent), so each estimator starts up to 20° off:
 
-- wall: a ``static`` log (standing 4 m from a side wall, nose square to it);
+- wall: a ``static`` log (standing 4 m from a side wall, the nose square to it as a pilot
+  holds it: a seeded ~1° off, which the wall method's σ includes);
 - motion: an ``orbit`` log (flying around the aircraft);
 - then ``tam process``'s pipeline on the orbit log with the estimated and with the true zero
   angle: APE (SE(3)-aligned RMSE) and RPE (1 s) side by side.

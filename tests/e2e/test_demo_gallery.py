@@ -57,7 +57,7 @@ def test_demo_photos_reach_the_gallery_and_the_zip(page: Page, tmp_path: Path) -
             ("flight", page.locator("#flights tr.flight .flight-profile").first),
         ):
             expect(link).to_be_visible(timeout=30_000)
-            response = page.request.get(str(link.get_attribute("href")))
+            response = page.request.get(str(link.evaluate("a => a.href")))  # absolute
             assert response.ok, response.text()
             profiles[name] = parse_profile(response.text())
         assert profiles["drone"] == profiles["flight"]

@@ -1,5 +1,6 @@
 """The reprocessing child on a flight long enough for hindsight leveling: its result line says by
-how much the frame was re-leveled, and the trajectory it writes is ``tam process``'s."""
+how much the frame was re-leveled, and the trajectory it writes is ``tam process``'s, with the
+drone profile the log recorded."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.odometry.config import TamConfig
 from agent.offline.log_data import load_raw_log
 from agent.offline.process import process_log
+from agent.offline.setup import log_setup
 from agent.sim.runner import write_sim_log
 from server.flights import reprocess_child
 from shared.tum import parse_tum
@@ -25,7 +26,9 @@ def test_the_result_reports_the_releveling(
     assert reprocess_child.main([str(raw), str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
     result = json.loads(next(line for line in lines if line.startswith("result "))[7:])
-    expected = process_log(load_raw_log(raw), TamConfig())
+    setup = log_setup(load_raw_log(raw))  # the log's profile, as tam process uses it
+    assert setup.profile is not None and result["configuration"] == setup.description
+    expected = process_log(setup.data, setup.config)
     assert expected.releveled_deg is not None
     assert result["releveled_deg"] == pytest.approx(expected.releveled_deg)
     assert 0.0 < result["releveled_deg"] < 0.5

@@ -20,9 +20,9 @@ from fastapi.testclient import TestClient
 from agent.live.commands import CommandCounters, answer
 from agent.live.log_transfer import LogTransfer
 from agent.live.recorder import log_file_name
-from agent.odometry.config import TamConfig
 from agent.offline.log_data import RawLogData, load_raw_log
 from agent.offline.process import process_log
+from agent.offline.setup import log_setup
 from agent.sim.runner import write_sim_log
 from server.flights import reprocess
 from server.flights.library import REPROCESS_MARGIN_NS
@@ -146,7 +146,8 @@ def test_reprocessing_pulls_solves_replaces_the_trajectory_and_retags(
     assert listed[flight_id]["refine"] == "done"  # the page needs no request per row
     assert client.get(f"/api/flights/{flight_id}").json()["refine"] == "done"
 
-    offline = process_log(sim_data, TamConfig()).trajectory  # what `tam process` gives
+    setup = log_setup(sim_data)  # what `tam process` gives: the log's profile
+    offline = process_log(setup.data, setup.config).trajectory
     stamps, T = _trajectory(client, flight_id)
     inside = np.isin(offline.stamps_ns, stamps)
     assert inside.sum() > 0.8 * len(offline)  # the flight's span, at RO's 100 Hz now
